@@ -293,22 +293,41 @@ print(json.dumps({"run": t2 - t1, "batch": t3 - t2, "total": t3 - t0,
 """
 
 
+COLD_REPEATS = 5
+
+
 def compile_section(rows: list[list[str]]) -> dict[str, float]:
-    with tempfile.TemporaryDirectory(prefix="mrac-bench-cache-") as cache:
-        env = {"MRAC_ANALYSIS_CACHE": cache}
-        cold = json.loads(run_python(COMPILE_PROBE, env)[1])
-        warm = json.loads(run_python(COMPILE_PROBE, env)[1])
-    for label, probe in (("cold (empty cache)", cold), ("warm (second process)", warm)):
-        rows.append(
-            [
-                label,
-                f"{probe['run']:.2f}",
-                f"{probe['batch']:.2f}",
-                f"{probe['total']:.2f}",
-                f"{probe['hits']} hit / {probe['misses']} miss",
-            ]
-        )
-    return {"cold_run_s": cold["run"], "warm_misses": warm["misses"]}
+    """Cold: ``COLD_REPEATS`` processes, each with its own empty cache (one cold compile varies
+    by about +-0.4 s on a shared machine, so one sample says little); warm: a second process on
+    the last of those caches."""
+    colds = []
+    for _ in range(COLD_REPEATS):
+        with tempfile.TemporaryDirectory(prefix="mrac-bench-cache-") as cache:
+            env = {"MRAC_ANALYSIS_CACHE": cache}
+            colds.append(json.loads(run_python(COMPILE_PROBE, env)[1]))
+            warm = json.loads(run_python(COMPILE_PROBE, env)[1])
+    rows.append(
+        [
+            f"cold (empty cache), {COLD_REPEATS} processes",
+            summary([probe["run"] for probe in colds], 1),
+            summary([probe["batch"] for probe in colds], 1),
+            summary([probe["total"] for probe in colds], 1),
+            f"{colds[-1]['hits']} hit / {colds[-1]['misses']} miss",
+        ]
+    )
+    rows.append(
+        [
+            "warm (second process)",
+            f"{warm['run']:.2f}",
+            f"{warm['batch']:.2f}",
+            f"{warm['total']:.2f}",
+            f"{warm['hits']} hit / {warm['misses']} miss",
+        ]
+    )
+    return {
+        "cold_run_s": float(np.median([probe["run"] for probe in colds])),
+        "warm_misses": warm["misses"],
+    }
 
 
 IMPORT_PROBE = """
@@ -434,7 +453,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{compiled['warm_misses']} cache misses",
         ),
         (
-            "first-ever compile of the lesson kernel < 3 s",
+            "first-ever compile of the lesson kernel < 3 s (median of cold processes)",
             compiled["cold_run_s"] < 3.0,
             f"{compiled['cold_run_s']:.2f} s",
         ),

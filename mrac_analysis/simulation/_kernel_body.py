@@ -3,12 +3,12 @@
 
 This file is never imported on its own: :mod:`mrac_analysis.simulation.codegen` writes a module
 that first defines the model functions generated from the symbolic plant (``model_calls``,
-``plant_rhs``, ``regressor``, ``known_matched``, ``command``, ``disturbance``), binds the
-design's adaptive law as ``law_update`` / ``law_post``, sets ``N_STATES``, ``N_PARAMS`` and
-``N_CALLS``, and then appends this text; numba compiles the entry points (``run``,
-``run_batch``, ``run_many``, ``regressor_samples``) with ``cache=True``. The closed loop
-(:func:`run`) is written exactly once, for every scenario and for single runs as well as
-Monte Carlo batches, and holds the lesson's equations:
+``plant_rhs`` with the disturbances, ``regressor`` returning the known term ``h``, and
+``command``), binds the design's adaptive law as ``law_update`` / ``law_post``, sets
+``N_STATES``, ``N_PARAMS`` and ``N_CALLS``, and then appends this text; numba compiles the
+entry points (``run``, ``run_batch``, ``run_many``, ``regressor_samples``) with
+``cache=True``. The closed loop (:func:`run`) is written exactly once, for every scenario and
+for single runs as well as Monte Carlo batches, and holds the lesson's equations:
 
 * control (section 3): ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)``
 * plant: the declared equations, plus the scenario's unknown disturbances
@@ -23,6 +23,15 @@ function: the four RK4 stages are evaluated inline in a loop, no array view is c
 ``z[2 * n :]``, no ``noise[k]``: indices are passed, the estimate is copied into a small
 buffer), the law is called directly (bound at generation time), running metrics are local
 scalars, and the helpers it calls are small leaf functions, which numba keeps free of them.
+
+Why so few helpers (compile time): numba compiles every called function on its own, at about
+50 ms each on the first run, and a first run compiles all of them. The controller is one
+helper (regressor, known term, error, ``e^T P b`` and the control law), the command memo,
+saturation and estimate copies are a few inline lines, and the generated model is printed as
+four functions; that cut the lesson's first-ever compile by about a fifth (benchmarks/). The
+branches that choose the noisy or noise-free state call the controller separately with each
+array: binding either array to one name made numba count references at every stage and cost
+35 % of the warm run.
 ``error_model="numpy"`` lets a division by zero produce inf/nan, which the per-step finiteness
 check reports, instead of raising out of compiled code. No ``fastmath``: results are
 bit-identical to the previous kernel, run to run, and batch to single run.
@@ -57,83 +66,21 @@ RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
 
 
 @njit(error_model="numpy")
-def sense(z, noise, noise_row, xmeas):
-    """The state a noisy controller sees: ``x + noise[noise_row]`` (``z`` holds ``[x, xm, ...]``;
-    without noise the controller reads ``z`` itself)."""
-    for i in range(N_STATES):
-        xmeas[i] = z[i] + noise[noise_row, i]
-
-
-@njit(error_model="numpy")
-def measure(z, xmeas, meas_calls, Pb, phi, e):
-    """Regressor, tracking error and ``sigma = e^T P b`` at the measured state; returns
-    ``(sigma, h)`` with ``h`` the known matched term. ``meas_calls`` are the model calls at
-    ``xmeas``."""
+def controller(x, calls, zs, Pb, kx, kr, r, phi, e):
+    """The controller at the state ``x`` it sees, with the reference state and the estimate read
+    from ``zs = [., xm, thetahat]`` and ``calls`` the model calls at ``x``: fills ``phi(x)`` and
+    ``e = x - xm`` and returns ``(u_cmd, sigma)``, the commanded control
+    ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` (section 3) and ``sigma = e^T P b``."""
     n = N_STATES
-    regressor(xmeas, meas_calls, phi)
+    u_cmd = kr * r - regressor(x, calls, phi)
     sigma = 0.0
     for i in range(n):
-        e[i] = xmeas[i] - z[n + i]
+        e[i] = x[i] - zs[n + i]
         sigma += e[i] * Pb[i]
-    return sigma, known_matched(xmeas, meas_calls)
-
-
-@njit(error_model="numpy")
-def control(xmeas, phi, theta_hat, kx, kr, r, h):
-    """The commanded control ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` (section 3)."""
-    u_cmd = kr * r - h
-    for i in range(N_STATES):
-        u_cmd += kx[i] * xmeas[i]
+        u_cmd += kx[i] * x[i]
     for j in range(N_PARAMS):
-        u_cmd -= theta_hat[j] * phi[j]
-    return u_cmd
-
-
-@njit(error_model="numpy")
-def command_at(t, memo):
-    """``command(t)``, reusing the last value when ``t`` repeats bitwise (RK4 evaluates the
-    midpoint twice, and a step's end is often exactly the next step's start); ``memo = [t, r]``.
-    """
-    if t == memo[0]:
-        return memo[1]
-    r = command(t)
-    memo[0] = t
-    memo[1] = r
-    return r
-
-
-@njit(error_model="numpy")
-def saturate(u_cmd, limit):
-    """``u_cmd`` clipped to ``[-limit, limit]``."""
-    if u_cmd > limit:
-        return limit
-    if u_cmd < -limit:
-        return -limit
-    return u_cmd
-
-
-@njit(error_model="numpy")
-def adapts(u, u_cmd, sat_mode):
-    """Whether the estimator integrates (``freeze`` stops it while the actuator saturates)."""
-    return not (sat_mode == SAT_FREEZE and u != u_cmd)
-
-
-@njit(error_model="numpy")
-def load_estimate(z, theta_hat):
-    """Copy the estimate ``z[2n:]`` into ``theta_hat`` (a buffer, not a view)."""
-    offset = 2 * N_STATES
-    for j in range(N_PARAMS):
-        theta_hat[j] = z[offset + j]
-
-
-@njit(error_model="numpy")
-def project_estimate(z, theta_hat, law_params):
-    """Apply the law's post-step projection to the estimate inside ``z``."""
-    offset = 2 * N_STATES
-    load_estimate(z, theta_hat)
-    law_post(theta_hat, law_params)
-    for j in range(N_PARAMS):
-        z[offset + j] = theta_hat[j]
+        u_cmd -= zs[2 * n + j] * phi[j]
+    return u_cmd, sigma
 
 
 @njit(cache=True, error_model="numpy")
@@ -172,10 +119,12 @@ def run(
     at the last finite sample before it). Metrics are accumulated at every step (not only
     recorded ones), so a decimated record loses no peak.
     """
-    z = z0.copy()
     n = N_STATES
     p = N_PARAMS
     m = 2 * n + p
+    z = np.zeros(m)
+    for i in range(m):
+        z[i] = z0[i]
     kd = np.zeros(m)
     acc = np.zeros(m)
     ztmp = np.zeros(m)
@@ -186,11 +135,14 @@ def run(
     thdot = np.zeros(p)
     calls = np.zeros(N_CALLS)
     meas_calls = np.zeros(N_CALLS)
-    memo = np.array([np.nan, 0.0])
+    # The command is reused when its time repeats bitwise (RK4 evaluates the midpoint twice,
+    # and a step's end is often exactly the next step's start).
+    t_memo = np.nan
+    r_memo = 0.0
     sampled = method == METHOD_SAMPLED
+    u = 0.0
     u_cmd = 0.0
     sigma = 0.0
-    h = 0.0
     u_hold = 0.0
     ucmd_hold = 0.0
     sigma_hold = 0.0
@@ -213,38 +165,43 @@ def run(
     for k in range(n_steps + 1):
         t = k * dt
         noise_row = k if has_noise else 0
-        r = command_at(t, memo)
+        if t != t_memo:
+            r_memo = command(t)
+            t_memo = t
+        r = r_memo
         model_calls(z, calls)
         if not sampled or k % sample_ratio == 0:
-            load_estimate(z, theta_hat)
             if has_noise:
-                sense(z, noise, noise_row, xmeas)
+                for i in range(n):
+                    xmeas[i] = z[i] + noise[noise_row, i]
                 model_calls(xmeas, meas_calls)
-                sigma, h = measure(z, xmeas, meas_calls, Pb, phi, e)
-                u_cmd = control(xmeas, phi, theta_hat, kx, kr, r, h)
+                u_cmd, sigma = controller(xmeas, meas_calls, z, Pb, kx, kr, r, phi, e)
             else:
-                sigma, h = measure(z, z, calls, Pb, phi, e)
-                u_cmd = control(z, phi, theta_hat, kx, kr, r, h)
+                u_cmd, sigma = controller(z, calls, z, Pb, kx, kr, r, phi, e)
+            u = limit if u_cmd > limit else (-limit if u_cmd < -limit else u_cmd)
             if sampled:
                 # Section 8.1 flowchart: error, regressor, estimator update, then the control.
-                if adapts(saturate(u_cmd, limit), u_cmd, sat_mode):
+                if not (sat_mode == SAT_FREEZE and u != u_cmd):
+                    for j in range(p):
+                        theta_hat[j] = z[2 * n + j]
                     law_update(theta_hat, phi, e, sigma, gamma, law_params, thdot)
                     for j in range(p):
-                        z[2 * n + j] += ts * thdot[j]
-                    project_estimate(z, theta_hat, law_params)
+                        theta_hat[j] += ts * thdot[j]
+                    law_post(theta_hat, law_params)
+                    for j in range(p):
+                        z[2 * n + j] = theta_hat[j]
                     if has_noise:
-                        u_cmd = control(xmeas, phi, theta_hat, kx, kr, r, h)
+                        u_cmd, _ = controller(xmeas, meas_calls, z, Pb, kx, kr, r, phi, e)
                     else:
-                        u_cmd = control(z, phi, theta_hat, kx, kr, r, h)
-                u_hold = saturate(u_cmd, limit)
+                        u_cmd, _ = controller(z, calls, z, Pb, kx, kr, r, phi, e)
+                    u = limit if u_cmd > limit else (-limit if u_cmd < -limit else u_cmd)
+                u_hold = u
                 ucmd_hold = u_cmd
                 sigma_hold = sigma
         if sampled:
             u = u_hold
             u_cmd = ucmd_hold
             sigma = sigma_hold
-        else:
-            u = saturate(u_cmd, limit)
         # Metrics on the true tracking error e = x - xm (not the measured one).
         e2 = 0.0
         for i in range(n):
@@ -300,21 +257,29 @@ def run(
                 step = RK4_NODES[s] * dt
                 for i in range(m):
                     ztmp[i] = z[i] + step * kd[i]
-                r_stage = command_at(ts_stage, memo)
+                if ts_stage != t_memo:
+                    r_memo = command(ts_stage)
+                    t_memo = ts_stage
+                r_stage = r_memo
                 model_calls(ztmp, calls)
                 if not sampled:
-                    load_estimate(ztmp, theta_hat)
                     if has_noise:
-                        sense(ztmp, noise, noise_row, xmeas)
+                        for i in range(n):
+                            xmeas[i] = ztmp[i] + noise[noise_row, i]
                         model_calls(xmeas, meas_calls)
-                        sigma_stage, h = measure(ztmp, xmeas, meas_calls, Pb, phi, e)
-                        ucmd_stage = control(xmeas, phi, theta_hat, kx, kr, r_stage, h)
+                        ucmd_stage, sigma_stage = controller(
+                            xmeas, meas_calls, ztmp, Pb, kx, kr, r_stage, phi, e
+                        )
                     else:
-                        sigma_stage, h = measure(ztmp, ztmp, calls, Pb, phi, e)
-                        ucmd_stage = control(ztmp, phi, theta_hat, kx, kr, r_stage, h)
-                    u_stage = saturate(ucmd_stage, limit)
+                        ucmd_stage, sigma_stage = controller(
+                            ztmp, calls, ztmp, Pb, kx, kr, r_stage, phi, e
+                        )
+                    u_stage = (
+                        limit
+                        if ucmd_stage > limit
+                        else (-limit if ucmd_stage < -limit else ucmd_stage)
+                    )
             plant_rhs(ztmp, u_stage, theta_true, ts_stage, calls, kd)
-            disturbance(ztmp, ts_stage, kd)
             for i in range(n):
                 model = bm[i] * r_stage
                 for q in range(n):
@@ -322,7 +287,9 @@ def run(
                 if sat_mode == SAT_HEDGE:
                     model += b[i] * (u_stage - ucmd_stage)
                 kd[n + i] = model
-            if not sampled and adapts(u_stage, ucmd_stage, sat_mode):
+            if not sampled and not (sat_mode == SAT_FREEZE and u_stage != ucmd_stage):
+                for j in range(p):
+                    theta_hat[j] = ztmp[2 * n + j]
                 law_update(theta_hat, phi, e, sigma_stage, gamma, law_params, thdot)
                 for j in range(p):
                     kd[2 * n + j] = thdot[j]
@@ -339,7 +306,11 @@ def run(
         for i in range(m):
             z[i] = z[i] + (dt / 6.0) * acc[i]
         if not sampled:
-            project_estimate(z, theta_hat, law_params)
+            for j in range(p):
+                theta_hat[j] = z[2 * n + j]
+            law_post(theta_hat, law_params)
+            for j in range(p):
+                z[2 * n + j] = theta_hat[j]
         bad = -1
         for i in range(m):
             if not math.isfinite(z[i]):

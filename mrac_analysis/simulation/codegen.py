@@ -174,27 +174,29 @@ def generate_source(
     # every expression bit-identical while halving the libm calls that dominate the run time.
     plant_lines = [f"out[{i}] = {src(f)}" for i, f in enumerate(equations)]
     regressor_lines = [f"out[{j}] = {src(phi)}" for j, phi in enumerate(regressor)]
-    known_lines = [f"return {src(known_matched)}"]
+    regressor_lines.append(f"return {src(known_matched)}")
     shared = _shared_calls(equations, [*regressor, known_matched], set(states), src)
     call_lines = []
     for c, text in enumerate(shared):
         call_lines.append(f"calls[{c}] = {_substitute(text, shared[:c])}")
+    # The scenario's unknown disturbances are added to the plant's derivative in the same
+    # function: every generated function is compiled separately (~50 ms each on first use), so
+    # the model is printed as few functions as the kernel needs, not one per concept.
+    if sympy.sympify(matched_disturbance) != 0:
+        plant_lines.append(f"d = {src(matched_disturbance)}")
+        plant_lines += [f"out[{i}] += {float(b[i])!r} * d" for i in range(n) if float(b[i]) != 0.0]
+    for i, term in enumerate(unmatched_disturbance):
+        if sympy.sympify(term) != 0:
+            plant_lines.append(f"out[{i}] += {src(term)}")
     parts.append(f"N_CALLS = {len(shared)}")
     parts.append(_function("model_calls", "x, calls", call_lines))
     parts.append(
         _function("plant_rhs", "x, u, theta, t, calls, out", _substituted(plant_lines, shared))
     )
+    # The regressor fills phi(x) and returns the known matched term h(x): the controller needs
+    # both at the same state.
     parts.append(_function("regressor", "x, calls, out", _substituted(regressor_lines, shared)))
-    parts.append(_function("known_matched", "x, calls", _substituted(known_lines, shared)))
     parts.append(_function("command", "t", [f"return {src(command)}"]))
-    dist_lines = []
-    if sympy.sympify(matched_disturbance) != 0:
-        dist_lines.append(f"d = {src(matched_disturbance)}")
-        dist_lines += [f"out[{i}] += {float(b[i])!r} * d" for i in range(n) if float(b[i]) != 0.0]
-    for i, term in enumerate(unmatched_disturbance):
-        if sympy.sympify(term) != 0:
-            dist_lines.append(f"out[{i}] += {src(term)}")
-    parts.append(_function("disturbance", "x, t, out", dist_lines))
     text = "\n".join(parts) + "\n"
     return KernelSource(text=text, digest=_digest(text))
 
