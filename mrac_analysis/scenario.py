@@ -24,6 +24,7 @@ import sympy
 from .design import TIME, Actuator, Design, Noise, SimulationSettings, Uncertainty
 from .exceptions import ScenarioError
 from .expressions import check_identifier, parse_expression
+from .io import read_bounded
 from .laws import LAWS, law_from_options
 from .reference import ReferenceModel, ideal_gains
 from .structure import analyse_structure
@@ -547,9 +548,14 @@ def scenario_text(source: str | Path | None = None) -> tuple[str, str]:
         return source, "<scenario text>"
     path = Path(source)
     try:
-        with path.open("rb") as handle:
-            # Bounded, so that a huge file or a device such as /dev/zero cannot exhaust memory.
-            raw = handle.read(MAX_SCENARIO_BYTES + 1)
+        # Bounded in size (a huge file or /dev/zero cannot exhaust memory) and, for a pipe or a
+        # device, in time (a named pipe nobody writes to cannot hang the program).
+        raw = read_bounded(path, MAX_SCENARIO_BYTES)
+    except TimeoutError as exc:
+        raise ScenarioError(
+            f"{path}: not a regular file, and it sent no complete scenario ({exc.strerror}); "
+            "is anything writing to it?"
+        ) from None
     except FileNotFoundError:
         raise ScenarioError(
             f"{path}: no such scenario file (built-in scenarios: {', '.join(BUILTIN_SCENARIOS)})"
