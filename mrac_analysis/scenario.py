@@ -139,6 +139,22 @@ def _expression_text(value: Any, *, key: str) -> str:
     return _string(value, key=key)
 
 
+def command_expression(value: Any, *, key: str, symbols: Mapping[str, sympy.Symbol]) -> sympy.Expr:
+    """A command ``r(t)``: an expression (or a plain number) of time ``t`` only.
+
+    ``symbols`` are the names the scenario defines (so that a state in a command is reported as
+    "depends on time only", not as an unknown name).
+    """
+    expr = parse_expression(_expression_text(value, key=key), key=key, symbols=symbols)
+    stray = expr.free_symbols - {TIME}
+    if stray:
+        raise ScenarioError(
+            f"{key}: the command may depend on time 't' only, but uses "
+            f"{', '.join(sorted(map(str, stray)))}"
+        )
+    return expr
+
+
 def _string_list(value: Any, *, key: str) -> list[str]:
     if not isinstance(value, list) or not value:
         raise ScenarioError(f"{key}: expected a non-empty list of strings, got {describe(value)}")
@@ -276,14 +292,9 @@ def _build(document: Mapping[str, Any]) -> Design:
 
     command_t = _table(doc, "command", required=True)
     _check_keys("command", command_t)
-    r_text = _expression_text(_required("command", command_t, "r"), key="command.r")
-    r_expr = parse_expression(r_text, key="command.r", symbols=all_symbols)
-    stray = r_expr.free_symbols - {TIME}
-    if stray:
-        raise ScenarioError(
-            f"command.r: the command may depend on time 't' only, but uses "
-            f"{', '.join(sorted(map(str, stray)))}"
-        )
+    r_expr = command_expression(
+        _required("command", command_t, "r"), key="command.r", symbols=all_symbols
+    )
 
     ref_t = _table(doc, "reference_model", required=True)
     _check_keys("reference_model", ref_t)
@@ -339,9 +350,12 @@ def _build(document: Mapping[str, Any]) -> Design:
             f"most {MAX_RECORD_BYTES // (8 * n) - 1:,} steps"
         )
     actuator = _actuator(_table(doc, "actuator", required=False))
-    experiments = doc.get("experiments", {})
-    if not isinstance(experiments, dict):
-        raise ScenarioError(f"experiments: expected a table, got {describe(experiments)}")
+    # The report's [experiments] table is checked here, at load time, so that a typo in it is
+    # an error for every command, not only when a report runs (imported late: the experiments
+    # build on scenarios).
+    from .experiments.config import parse_experiments
+
+    parse_experiments(doc.get("experiments"), n_parameters=p)
 
     normalised = _normalised(doc, name=name, title=title, n=n, p=p)
     return Design(

@@ -705,9 +705,13 @@ def test_extra_keys_at_every_level(write, table):
     assert "valid keys:" in message
 
 
-def test_extra_keys_are_free_under_experiments(write):
+def test_unknown_keys_under_experiments_are_refused_at_load(write):
+    """The report's table is checked when the scenario loads, like every other table."""
     doc = with_key(LESSON_DOC, "experiments", {"anything": {"nested": [1, "two"]}})
-    assert ma.load_scenario(write(doc)).document["experiments"]["anything"]["nested"] == [1, "two"]
+    message = assert_refused(write(doc), "experiments.anything: unknown key in [experiments]")
+    assert "valid keys: run, gain_sweep" in message
+    doc = with_key(LESSON_DOC, "experiments", {"gain_sweep": {"gamas": [[2, 2]]}})
+    assert_refused(write(doc), "experiments.gain_sweep.gamas", "did you mean 'gammas'?")
 
 
 def test_non_string_keys_in_python_documents():

@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import threading
 import time
 from pathlib import Path
@@ -26,6 +27,7 @@ from mrac_analysis.report import (
     SUMMARY_COLUMNS,
     ExperimentsConfig,
     build_report,
+    experiments_config,
     figures,
     parse_experiments,
 )
@@ -412,6 +414,39 @@ def test_experiments_table_defaults_to_everything() -> None:
 def test_experiments_table_errors_name_the_key(table: dict[str, Any], message: str) -> None:
     with pytest.raises(ScenarioError, match=message):
         parse_experiments(table, n_parameters=2)
+
+
+STEP = r"experiments\.excitation\.commands\.step"
+
+
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ('run = ["nominal", "gain_swep"]', r"experiments\.run\[1\].*'gain_sweep'"),
+        ("gain_sweep = { gammas = [[2, -2]] }", r"experiments\.gain_sweep\.gammas\[0\]"),
+        ('excitation = { commands = { step = "x1" } }', rf"{STEP}: 'x1' uses the undeclared"),
+        ('excitation = { commands = { step = "sin(" } }', rf"{STEP}: 'sin\(' is not a single"),
+        ("excitation = { commands = { step = true } }", rf"{STEP}: expected an expression"),
+        ("colour = 1", r"experiments\.colour: unknown key"),
+    ],
+)
+def test_experiments_table_is_checked_when_the_scenario_loads(
+    table: str, message: str, tmp_path: Path
+) -> None:
+    """Not only when a report runs: ``simulate`` and ``certify`` refuse the file too (exit 2)."""
+    text, _ = scenario_text("lesson-18-2")
+    path = tmp_path / "bad.toml"
+    path.write_text(f"{text}\n[experiments]\n{table}\n")
+    with pytest.raises(ScenarioError, match=f"^{re.escape(str(path))}: {message}"):
+        ma.load_scenario(path)
+    assert main(["certify", str(path)]) == 2
+
+
+def test_a_valid_experiments_command_loads() -> None:
+    text, _ = scenario_text("lesson-18-2")
+    extra = '\n[experiments.excitation]\ncommands = { step = "1", two = 2 }\n'
+    design = ma.load_scenario(text + extra)
+    assert dict(experiments_config(design).commands) == {"step": "1", "two": "2"}
 
 
 def test_experiments_table_accepts_the_variant_comparisons_own_keys() -> None:

@@ -300,7 +300,6 @@ def test_unknown_keyword_arguments_are_rejected(lesson) -> None:
 
 
 BAD_TABLES: list[tuple[Any, str]] = [
-    ({"sigm": {"sigma": 0.1}}, r"experiments\.variants\.sigm: .*did you mean 'sigma'"),
     ({"sigma": {"sigma": -0.1}}, r"experiments\.variants\.sigma\.sigma: must be >= 0"),
     ({"sigma": {"bound": 1.0}}, r"experiments\.variants\.sigma\.bound: not an option"),
     ({"projection": {"bound": 0}}, r"experiments\.variants\.projection\.bound: must be > 0"),
@@ -309,8 +308,14 @@ BAD_TABLES: list[tuple[Any, str]] = [
     ({"laws": []}, r"experiments\.variants\.laws: expected a non-empty list"),
     ({"laws": "gradient"}, r"experiments\.variants\.laws: expected a non-empty list"),
     ({"laws": ["sigma", "sigma"]}, r"experiments\.variants\.laws: lists a law twice"),
+]
+"""Refused when the comparison runs (the law options are checked by the comparison itself)."""
+
+BAD_TABLES_AT_LOAD: list[tuple[Any, str]] = [
+    ({"sigm": {"sigma": 0.1}}, r"experiments\.variants\.sigm: .*did you mean 'sigma'"),
     (["gradient"], r"experiments\.variants: expected a table"),
 ]
+"""Refused when the scenario loads, with the rest of the ``[experiments]`` table."""
 
 
 @pytest.mark.parametrize(("table", "message"), BAD_TABLES)
@@ -320,6 +325,14 @@ def test_bad_variants_table_names_the_key(lesson, table: Any, message: str) -> N
     design = ma.load_scenario(document)
     with pytest.raises(ScenarioError, match=message):
         variant_comparison(design)
+
+
+@pytest.mark.parametrize(("table", "message"), BAD_TABLES_AT_LOAD)
+def test_bad_variants_table_keys_are_refused_at_load(lesson, table: Any, message: str) -> None:
+    document = copy.deepcopy(lesson.document)
+    document["experiments"] = {"variants": table}
+    with pytest.raises(ScenarioError, match=message):
+        ma.load_scenario(document)
 
 
 # --- the command ---------------------------------------------------------------------------------

@@ -21,20 +21,14 @@ from ..certificates.excitation import ExcitationCertificate, excitation_certific
 from ..design import Design
 from ..exceptions import ScenarioError
 from ..scenario import design_with
-from ..validation import as_number, describe
+from .config import DEFAULT_COMMANDS, validate_commands, validate_pe_window
 from .runs import METRIC_COLUMNS, run_design
 from .table import RunTable
 
 __all__ = [
-    "DEFAULT_COMMANDS",
     "EXCITATION_COLUMNS",
     "excitation_study",
-    "validate_commands",
-    "validate_pe_window",
 ]
-
-DEFAULT_COMMANDS: Mapping[str, str] = {"zero": "0"}
-"""Commands compared with the design's own one by default: the zero command of problem 5."""
 
 EXCITATION_COLUMNS: tuple[str, ...] = (
     "experiment",
@@ -56,40 +50,6 @@ EXCITATION_COLUMNS: tuple[str, ...] = (
 ``weakest_parameter_error`` is ``|v^T thetatilde(t_final)|`` for the weakest direction ``v``:
 the part of the final parameter error the data could not remove.
 """
-
-
-def validate_commands(commands: Any, *, key: str) -> dict[str, str]:
-    """``{name: expression text}``; names are non-empty and not ``"nominal"``.
-
-    Expressions are checked later, by the scenario parser, when each run is built.
-    """
-    if not isinstance(commands, Mapping):
-        raise ScenarioError(
-            f'{key}: expected a table of named commands such as {{ zero = "0" }}, '
-            f"got {describe(commands)}"
-        )
-    out: dict[str, str] = {}
-    for name, value in commands.items():
-        if not isinstance(name, str) or not name.strip():
-            raise ScenarioError(f"{key}: command names must be non-empty strings, got {name!r}")
-        if name == "nominal":
-            raise ScenarioError(
-                f"{key}.nominal: 'nominal' is the design's own command, always included"
-            )
-        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
-            raise ScenarioError(
-                f'{key}.{name}: expected an expression in t such as "0" or '
-                f'"sin(t)", got {describe(value)}'
-            )
-        out[name] = value if isinstance(value, str) else repr(value)
-    return out
-
-
-def validate_pe_window(value: Any, *, key: str) -> float | None:
-    """``None`` (scan window lengths automatically) or a positive window length in seconds."""
-    if value is None:
-        return None
-    return as_number(value, key=key, positive=True)
 
 
 def _command_text(design: Design) -> str:

@@ -18,14 +18,11 @@ from .._typing import Float2D
 from ..design import Design
 from ..exceptions import ScenarioError
 from ..scenario import design_with
-from ..validation import as_positive_definite, describe
+from .config import DEFAULT_GAMMAS, validate_gammas
 from .runs import METRIC_COLUMNS, run_design
 from .table import RunTable
 
-__all__ = ["DEFAULT_GAMMAS", "GAIN_SWEEP_COLUMNS", "gain_sweep", "gamma_label", "validate_gammas"]
-
-DEFAULT_GAMMAS: tuple[tuple[float, ...], ...] = ((2, 2), (8, 8), (30, 30))
-"""The gains of lesson problem 7 (diagonal entries)."""
+__all__ = ["GAIN_SWEEP_COLUMNS", "gain_sweep", "gamma_label"]
 
 GAIN_SWEEP_COLUMNS: tuple[str, ...] = (
     "experiment",
@@ -37,32 +34,6 @@ GAIN_SWEEP_COLUMNS: tuple[str, ...] = (
     "status",
 )
 """Columns of the :func:`gain_sweep` table."""
-
-
-def validate_gammas(gammas: Any, *, key: str, size: int) -> list[Float2D]:
-    """Each entry of ``gammas`` as a symmetric positive-definite ``size x size`` matrix.
-
-    An entry may be a number (``g I``), a list of ``size`` diagonal entries or a full matrix,
-    exactly as ``[adaptation] gamma`` in a scenario. Errors name the entry, e.g. ``gammas[1]``.
-    """
-    if isinstance(gammas, (str, bytes)) or not isinstance(gammas, Sequence):
-        raise ScenarioError(
-            f"{key}: expected a list of gains such as [[2, 2], [8, 8]], got {describe(gammas)}"
-        )
-    if not gammas:
-        raise ScenarioError(f"{key}: must list at least one gain")
-    return [
-        as_positive_definite(_plain(g), key=f"{key}[{i}]", size=size)[0]
-        for i, g in enumerate(gammas)
-    ]
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, tuple):
-        return [_plain(v) for v in value]
-    return value
 
 
 def gamma_label(gamma: Float2D) -> str:

@@ -108,7 +108,7 @@ VARIANTS_COLUMNS: tuple[str, ...] = (
 """Columns of the :func:`variant_comparison` table."""
 
 _TABLE_KEY = "experiments.variants"
-# Read by the report (mrac_analysis.report.config): the scenario its variants page runs on.
+# Read by the report (mrac_analysis.experiments.config): the scenario its variants page runs on.
 _REPORT_KEY = "scenario"
 
 

@@ -6,8 +6,13 @@ and writes ``report.pdf``, ``trajectory.csv``, ``summary.csv`` and ``certificate
 
 from __future__ import annotations
 
+from ..experiments.config import (
+    EXPERIMENTS,
+    ExperimentsConfig,
+    experiments_config,
+    parse_experiments,
+)
 from .build import REPORT_FILES, ReportResult, ReportResults, build_report, run_experiments
-from .config import EXPERIMENTS, ExperimentsConfig, experiments_config, parse_experiments
 from .tables import SUMMARY_COLUMNS, summary_table
 
 __all__ = [

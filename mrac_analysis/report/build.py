@@ -8,7 +8,7 @@
     print(result)                         # what was written where
 
 It runs the nominal simulation, the certificates and the experiments selected by the scenario's
-``[experiments]`` table (:mod:`mrac_analysis.report.config`), then renders what they returned —
+``[experiments]`` table (:mod:`mrac_analysis.experiments.config`), then renders what they returned —
 the report computes nothing of its own. Output goes to a temporary directory beside ``out_dir``
 (same filesystem) and each file is renamed into place only when all of them are complete, so an
 interrupted or failed run leaves the previous report as it was and no temporary files. A lock
@@ -37,6 +37,13 @@ from ..certificates import CertificateSet, certify
 from ..certificates.bundle import software_versions
 from ..design import Design
 from ..exceptions import MRACError, ScenarioError
+from ..experiments.config import (
+    DEFAULT_VARIANTS_SCENARIO,
+    EXPERIMENTS,
+    ExperimentsConfig,
+    experiments_config,
+    select_experiments,
+)
 from ..experiments.excitation import excitation_study
 from ..experiments.gain_sweep import gain_sweep
 from ..experiments.table import RunTable
@@ -44,13 +51,6 @@ from ..io import write_text_atomically
 from ..scenario import design_from_document, design_with, load_scenario
 from ..simulation import Trajectory, simulate
 from . import figures
-from .config import (
-    DEFAULT_VARIANTS_SCENARIO,
-    EXPERIMENTS,
-    ExperimentsConfig,
-    experiments_config,
-    select_experiments,
-)
 from .pdf import pdf_metadata, write_pdf
 from .progress import Progress, TerminalProgress
 from .tables import summary_table

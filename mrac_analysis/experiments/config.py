@@ -33,22 +33,29 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..design import Design
+import numpy as np
+import sympy
+
+from .._typing import Float2D
+from ..design import TIME, Design
 from ..exceptions import ScenarioError
-from ..experiments.excitation import DEFAULT_COMMANDS, validate_commands, validate_pe_window
-from ..experiments.gain_sweep import DEFAULT_GAMMAS, validate_gammas
 from ..laws import LAWS
-from ..scenario import _unknown_key_error
-from ..validation import as_number, describe
+from ..scenario import _unknown_key_error, command_expression
+from ..validation import as_number, as_positive_definite, describe
 
 __all__ = [
+    "DEFAULT_COMMANDS",
     "DEFAULT_DTS",
+    "DEFAULT_GAMMAS",
     "DEFAULT_VARIANTS_SCENARIO",
     "EXPERIMENTS",
     "ExperimentsConfig",
     "experiments_config",
     "parse_experiments",
     "select_experiments",
+    "validate_commands",
+    "validate_gammas",
+    "validate_pe_window",
 ]
 
 EXPERIMENTS: tuple[str, ...] = ("nominal", "gain_sweep", "excitation", "sample_period", "variants")
@@ -59,6 +66,14 @@ DEFAULT_DTS: tuple[float, ...] = (1e-2, 5e-3, 2e-3, 1e-3, 5e-4)
 
 DEFAULT_VARIANTS_SCENARIO = "robust-variants"
 """Scenario whose plain gradient law drifts, used by the robust-variants page."""
+
+DEFAULT_GAMMAS: tuple[tuple[float, ...], ...] = ((2, 2), (8, 8), (30, 30))
+"""The gains of lesson problem 7 (diagonal entries)."""
+
+DEFAULT_COMMANDS: Mapping[str, str] = {"zero": "0"}
+"""Commands compared with the design's own one by default: the zero command of problem 5."""
+
+_COMMAND_SYMBOLS: Mapping[str, sympy.Symbol] = {"t": TIME}
 
 _KEYS: dict[str, tuple[str, ...]] = {
     "experiments": ("run", "gain_sweep", "excitation", "sample_period", "variants"),
@@ -105,6 +120,66 @@ class ExperimentsConfig:
     def runs(self, name: str) -> bool:
         """Whether experiment ``name`` is selected."""
         return name in self.run
+
+
+def validate_gammas(gammas: Any, *, key: str, size: int) -> list[Float2D]:
+    """Each entry of ``gammas`` as a symmetric positive-definite ``size x size`` matrix.
+
+    An entry may be a number (``g I``), a list of ``size`` diagonal entries or a full matrix,
+    exactly as ``[adaptation] gamma`` in a scenario. Errors name the entry, e.g. ``gammas[1]``.
+    """
+    if isinstance(gammas, (str, bytes)) or not isinstance(gammas, Sequence):
+        raise ScenarioError(
+            f"{key}: expected a list of gains such as [[2, 2], [8, 8]], got {describe(gammas)}"
+        )
+    if not gammas:
+        raise ScenarioError(f"{key}: must list at least one gain")
+    return [
+        as_positive_definite(_plain(g), key=f"{key}[{i}]", size=size)[0]
+        for i, g in enumerate(gammas)
+    ]
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def validate_commands(commands: Any, *, key: str) -> dict[str, str]:
+    """``{name: expression text}``; names are non-empty and not ``"nominal"``, and each
+    expression is a valid command (parsed as ``[command] r`` is: a function of ``t`` only)."""
+    if not isinstance(commands, Mapping):
+        raise ScenarioError(
+            f'{key}: expected a table of named commands such as {{ zero = "0" }}, '
+            f"got {describe(commands)}"
+        )
+    out: dict[str, str] = {}
+    for name, value in commands.items():
+        if not isinstance(name, str) or not name.strip():
+            raise ScenarioError(f"{key}: command names must be non-empty strings, got {name!r}")
+        if name == "nominal":
+            raise ScenarioError(
+                f"{key}.nominal: 'nominal' is the design's own command, always included"
+            )
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise ScenarioError(
+                f'{key}.{name}: expected an expression in t such as "0" or '
+                f'"sin(t)", got {describe(value)}'
+            )
+        text = value if isinstance(value, str) else repr(value)
+        command_expression(text, key=f"{key}.{name}", symbols=_COMMAND_SYMBOLS)
+        out[name] = text
+    return out
+
+
+def validate_pe_window(value: Any, *, key: str) -> float | None:
+    """``None`` (scan window lengths automatically) or a positive window length in seconds."""
+    if value is None:
+        return None
+    return as_number(value, key=key, positive=True)
 
 
 def _table(value: Any, key: str) -> Mapping[str, Any]:
