@@ -417,6 +417,38 @@ def memory_section(rows: list[list[str]]) -> dict[str, float]:
     return {"peak_mib": int(after) / 1024}
 
 
+REPORT_REPEATS = 2
+
+
+def report_section(rows: list[list[str]]) -> dict[str, float]:
+    """``mrac-analysis report`` on the lesson, whole process: cold with the background compiles
+    off and on (alternating, a fresh cache each), then warm."""
+    script = Path(sys.executable).with_name("mrac-analysis")
+    if not script.exists():
+        return {}
+    variants = {
+        "cold, kernels compiled one after another (`MRAC_ANALYSIS_COMPILE_JOBS=0`)": "0",
+        "cold, later studies' kernels compiled in background processes (default)": "",
+    }
+    walls: dict[str, list[float]] = {label: [] for label in variants}
+    warm: list[float] = []
+    for _ in range(REPORT_REPEATS):
+        for label, jobs in variants.items():
+            with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as out:
+                env = {"MRAC_ANALYSIS_CACHE": cache}
+                if jobs:
+                    env["MRAC_ANALYSIS_COMPILE_JOBS"] = jobs
+                command = [str(script), "report", "--out", str(Path(out) / "r"), "--quiet"]
+                walls[label].append(run_command(command, env))
+                if not jobs:
+                    warm.append(run_command(command, env))
+    base = float(np.median(next(iter(walls.values()))))
+    for label, times in walls.items():
+        rows.append([label, summary(times, 1), f"{np.median(times) / base:.2f}"])
+    rows.append(["warm (kernels cached)", summary(warm, 1), f"{np.median(warm) / base:.2f}"])
+    return {"cold_s": float(np.median(list(walls.values())[-1])), "warm_s": float(np.median(warm))}
+
+
 def table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
@@ -434,11 +466,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     compile_rows: list[list[str]] = []
     startup_rows: list[list[str]] = []
     memory_rows: list[list[str]] = []
+    report_rows: list[list[str]] = []
     lesson = lesson_section(lesson_rows, checks)
     mc = monte_carlo_section(mc_rows)
     compiled = compile_section(compile_rows)
     startup = startup_section(startup_rows)
     memory = memory_section(memory_rows)
+    report_section(report_rows)
 
     targets = [
         (
@@ -492,6 +526,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             ["run", "peak RSS before MiB", "peak RSS after MiB", "run s", "a full record needs"],
             memory_rows,
         ),
+        "report": table(["`mrac-analysis report` (lesson)", "wall s", "ratio"], report_rows),
         "targets": table(
             ["target", "met", "measured"],
             [[name, "yes" if ok else "**no**", value] for name, ok, value in targets],
@@ -531,6 +566,10 @@ Output of `benchmarks/bench_simulation.py` (issue 6), run on {datetime.date.toda
 
 {sections["memory"]}
 
+## The whole lesson report (fresh processes)
+
+{sections["report"]}
+
 ## Targets
 
 {sections["targets"]}
@@ -553,10 +592,33 @@ Output of `benchmarks/bench_simulation.py` (issue 6), run on {datetime.date.toda
 - ``mrac-analysis simulate`` no longer imports python-control: the kernel's ``P`` comes from
   ``scipy.linalg.solve_continuous_lyapunov``, which is what ``control.lyap`` calls without
   slycot (bit-identical ``P``); the Lyapunov certificate still uses ``control.lyap``.
-- The first-ever compile is numba compiling the closed loop and its helpers (about 2.4 s of
-  CPU time) plus numba's import and one-time start-up (about 0.5 s), so it sits at the 3 s
-  target; the batch kernel compiles on the first sweep (about 2 s more), and every later
-  process loads both from the cache.
+- The first-ever compile is numba's import and one-time start-up (about 0.7 s) plus compiling
+  the closed loop and the functions it calls. numba compiles every called function on its own
+  (about 50 ms each on a first run), so the kernel now has few of them: one controller helper,
+  four generated model functions, the law; 15 compiled functions became 6 and the first run
+  went from 2.86-3.24 s to 2.38-2.74 s (medians of five fresh caches each, old and new kernel
+  alternating in one session), warm run 2.45 to 2.40 ms, every signal bit-identical on 13
+  scenarios. Rejected, measured the same way: numba-level `inline="always"` for the helpers
+  (cold 4.8 s, warm 5.6 ms), the law not inlined (warm 3.0 ms), one name bound to the noisy or
+  noise-free state (warm 3.3 ms), work buffers passed in from Python (warm +10 %), an inlined
+  no-op post step (cold +0.5 s); and, on the previous kernel, `NUMBA_OPT` 1-2 (cold -1 to -3 %,
+  warm +4 to +11 %).
+- Cold numbers swing by +-0.4 s and, between sessions, by 1.5x (the plain-numpy reference took
+  843 ms in one session and 1290 ms in another on the same machine): compare the ratios within
+  one run.
+- The batch kernel compiles on the first sweep (about 2 s more); every later process loads both
+  from the cache.
+- A first report needs eight kernels (lesson, zero command, robust-variants x six laws). The
+  report starts compiling the later studies' kernels in background processes (one per core,
+  `MRAC_ANALYSIS_COMPILE_JOBS` to change, 0 to turn off) while it runs the nominal run,
+  certificates and first studies, and `variants` compiles its laws' kernels in parallel before
+  running them. Plain subprocesses, not multiprocessing: a spawned worker re-imports the
+  caller's `__main__`.
+- Warm, the report's time is imports (numpy, sympy, scipy, numba, control, cvxpy, matplotlib:
+  about 2 s), certificates (about 1.4 s, mostly the cvxpy import and the 21-solve LMI bisection),
+  simulations (about 1 s) and drawing the nine pages (about 3 s: matplotlib's text layout, tick
+  labels and mathtext, and the TrueType font subsetting that keeps the PDF's text searchable).
+  Profiling found no further waste to cut without giving up searchable text.
 """
     if args.write is not None:
         args.write.write_text(text, encoding="utf-8")

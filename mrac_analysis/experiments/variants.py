@@ -44,6 +44,7 @@ from ..design import Design
 from ..exceptions import ScenarioError
 from ..laws import LAWS, AdaptiveLaw
 from ..scenario import design_from_document
+from ..simulation.precompile import precompile
 from ..validation import describe
 from .runs import METRIC_COLUMNS, run_design
 from .table import RunTable
@@ -304,8 +305,9 @@ def variant_comparison(
     ----------
     design : Design
         The scenario; only ``[adaptation] law`` and the law's options change between runs (same
-        plant, disturbances, noise, actuator, command, gain, integrator and horizon), so every run
-        shares one compiled kernel.
+        plant, disturbances, noise, actuator, command, gain, integrator and horizon). Each law
+        has its own compiled kernel; those not yet in the compile cache are built in parallel
+        first (:func:`~mrac_analysis.simulation.precompile.precompile`).
     laws : sequence, optional
         Law names, ``(name, options)`` pairs or :class:`~mrac_analysis.laws.AdaptiveLaw` objects
         (see :func:`resolve_laws`). Default: the scenario's ``[experiments.variants] laws``, else
@@ -331,13 +333,15 @@ def variant_comparison(
         excludes the initial estimate (projection).
     """
     resolved = resolve_laws(design, laws)
+    variants = [variant_design(design, law) for law in resolved]
+    # One kernel per law: those not in the compile cache build on all cores at once.
+    precompile(variants).wait()
     rows: list[dict[str, Any]] = []
     trajectories: dict[str, Any] = {}
     described: dict[str, dict[str, Any]] = {}
     gamma = [float(v) for v in np.diag(design.gamma)]
-    for law in resolved:
+    for law, variant in zip(resolved, variants, strict=True):
         label = law.describe()
-        variant = variant_design(design, law)
         row, trajectory = run_design(
             variant,
             experiment="variants",

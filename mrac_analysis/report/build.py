@@ -50,6 +50,7 @@ from ..experiments.table import RunTable
 from ..io import write_text_atomically
 from ..scenario import design_from_document, design_with, load_scenario
 from ..simulation import Trajectory, simulate
+from ..simulation.precompile import Precompilation, precompile
 from . import figures
 from .pdf import pdf_metadata, write_pdf
 from .progress import Progress, TerminalProgress
@@ -256,12 +257,28 @@ def _run_sample_period(design: Design, config: ExperimentsConfig) -> RunTable:
     return sample_period_study(design, dts=config.dts)
 
 
-def _run_variants(design: Design | None) -> RunTable:
+def _run_variants(design: Design | None, background: Precompilation) -> RunTable:
     if design is None:
         raise LookupError(f"the built-in scenario {DEFAULT_VARIANTS_SCENARIO!r} is not installed")
     from ..experiments.variants import variant_comparison
 
+    background.wait()
     return variant_comparison(design)
+
+
+def _later_designs(
+    design: Design, config: ExperimentsConfig, selected: Sequence[str], variants: Design | None
+) -> list[Design]:
+    """The designs with kernels of their own that the excitation and variants studies will run
+    (the gain sweep and the sample-period study share the nominal kernel)."""
+    designs = []
+    if "excitation" in selected:
+        designs += [design_with(design, {"command.r": text}) for text in config.commands.values()]
+    if "variants" in selected and variants is not None:
+        from ..experiments.variants import resolve_laws, variant_design
+
+        designs += [variant_design(variants, law) for law in resolve_laws(variants)]
+    return designs
 
 
 def _nominal_row(design: Design, trajectory: Trajectory, alpha: float) -> dict[str, Any]:
@@ -310,43 +327,46 @@ def run_experiments(
             progress(label, done, total)
 
     variants_design = _preflight(design, config, selected)
-
-    step("nominal run")
-    start = time.perf_counter()
-    nominal = simulate(design)
-    timings["nominal"] = time.perf_counter() - start
-    done += 1
-    step("certificates")
-    start = time.perf_counter()
-    certificates = certify(design, trajectory=nominal)
-    timings["certificates"] = time.perf_counter() - start
-    done += 1
-
-    runners: dict[str, Callable[[], RunTable]] = {
-        "gain_sweep": lambda: gain_sweep(design, config.gammas),
-        "excitation": lambda: excitation_study(
-            design, commands=config.commands, pe_window=config.pe_window
-        ),
-        "sample_period": lambda: _run_sample_period(design, config),
-        "variants": lambda: _run_variants(variants_design),
-    }
-    tables: dict[str, RunTable] = {}
-    unavailable: dict[str, str] = {}
-    for name in selected:
-        step(name.replace("_", " "))
+    # The kernels of the later studies compile in other processes while this one runs the
+    # nominal run and the first studies (a first report needs eight kernels, ~3 s each).
+    background = precompile(_later_designs(design, config, selected, variants_design))
+    with background:  # a failure stops the workers; success waits for them
+        step("nominal run")
         start = time.perf_counter()
-        try:
-            tables[name] = runners[name]()
-        except ImportError as exc:
-            unavailable[name] = f"this installation has no {exc.name or 'module'} ({exc})"
-        except ScenarioError as exc:
-            # Settings validated above; what is left is a study that does not fit this
-            # scenario (e.g. steps that do not divide t_final): a page saying why.
-            unavailable[name] = f"the study does not apply to this scenario: {exc}"
-        except (MRACError, LookupError, ValueError, ArithmeticError) as exc:
-            unavailable[name] = f"{type(exc).__name__}: {exc}"
-        timings[name] = time.perf_counter() - start
+        nominal = simulate(design)
+        timings["nominal"] = time.perf_counter() - start
         done += 1
+        step("certificates")
+        start = time.perf_counter()
+        certificates = certify(design, trajectory=nominal)
+        timings["certificates"] = time.perf_counter() - start
+        done += 1
+
+        runners: dict[str, Callable[[], RunTable]] = {
+            "gain_sweep": lambda: gain_sweep(design, config.gammas),
+            "excitation": lambda: excitation_study(
+                design, commands=config.commands, pe_window=config.pe_window
+            ),
+            "sample_period": lambda: _run_sample_period(design, config),
+            "variants": lambda: _run_variants(variants_design, background),
+        }
+        tables: dict[str, RunTable] = {}
+        unavailable: dict[str, str] = {}
+        for name in selected:
+            step(name.replace("_", " "))
+            start = time.perf_counter()
+            try:
+                tables[name] = runners[name]()
+            except ImportError as exc:
+                unavailable[name] = f"this installation has no {exc.name or 'module'} ({exc})"
+            except ScenarioError as exc:
+                # Settings validated above; what is left is a study that does not fit this
+                # scenario (e.g. steps that do not divide t_final): a page saying why.
+                unavailable[name] = f"the study does not apply to this scenario: {exc}"
+            except (MRACError, LookupError, ValueError, ArithmeticError) as exc:
+                unavailable[name] = f"{type(exc).__name__}: {exc}"
+            timings[name] = time.perf_counter() - start
+            done += 1
     return ReportResults(
         design=design,
         config=config,

@@ -40,6 +40,7 @@ __all__ = [
     "cache_directory",
     "generate_source",
     "kernel_module_source",
+    "kernel_path",
     "load_kernel",
 ]
 
@@ -234,6 +235,11 @@ def kernel_module_source(source: KernelSource, law: str) -> KernelSource:
     return KernelSource(text=text, digest=_digest(text + law_sources), law=law)
 
 
+def kernel_path(source: KernelSource) -> Path:
+    """The file the kernel module of ``source`` is written to (numba caches beside it)."""
+    return cache_directory() / "kernels" / f"kernel_{source.digest}.py"
+
+
 def load_kernel(source: KernelSource, law: str | None = None) -> ModuleType:
     """Import (and on first use compile) the kernel module for ``source`` and ``law``.
 
@@ -251,7 +257,7 @@ def load_kernel(source: KernelSource, law: str | None = None) -> ModuleType:
         module = _LOADED.get(source.digest)
         if module is not None:
             return module
-        path = cache_directory() / "kernels" / f"kernel_{source.digest}.py"
+        path = kernel_path(source)
         if not path.exists() or path.read_text(encoding="utf-8") != source.text:
             path.parent.mkdir(parents=True, exist_ok=True)
             write_text_atomically(path, source.text)
