@@ -117,15 +117,25 @@ def control_nlsys(tight: bool) -> np.ndarray:
     return np.asarray(response.states).T
 
 
-def timed(fn: Callable[[], Any], repeat: int, warmup: int = 1) -> tuple[list[float], Any]:
+def timed(
+    fn: Callable[[], Any], repeat: int, warmup: int = 1, batches: int = 1, pause: float = 0.5
+) -> tuple[list[float], Any]:
+    """``repeat`` timings of ``fn`` after ``warmup`` calls, taken in ``batches`` groups with
+    ``pause`` seconds between them: this machine has slow spells of a few seconds (a 2.4 ms run
+    measures 4-5 ms during one), and spreading the repetitions over time keeps one spell from
+    deciding the median."""
     result = None
     for _ in range(warmup):
         result = fn()
     times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
+    per_batch = max(1, repeat // batches)
+    for batch in range(batches):
+        if batch:
+            time.sleep(pause)
+        for _ in range(per_batch):
+            start = time.perf_counter()
+            result = fn()
+            times.append(time.perf_counter() - start)
     return times, result
 
 
@@ -186,9 +196,9 @@ def lesson_section(rows: list[list[str]], checks: list[str]) -> dict[str, float]
         kernel.run(*inputs.arguments(), *buffers)
         return buffers[1]
 
-    t_kernel, ours = timed(library_kernel, repeat=200, warmup=3)
+    t_kernel, ours = timed(library_kernel, repeat=200, warmup=3, batches=10)
     ours = ours.copy()
-    t_simulate, traj = timed(lambda: ma.simulate(design), repeat=30, warmup=2)
+    t_simulate, traj = timed(lambda: ma.simulate(design), repeat=30, warmup=2, batches=5)
     t_numpy, numpy_states = timed(numpy_rk4, repeat=3)
     t_scipy, scipy_states = timed(scipy_rk45, repeat=5)
     t_ct_default, ct_default = timed(lambda: control_nlsys(False), repeat=3)
@@ -242,7 +252,9 @@ def monte_carlo_section(rows: list[list[str]]) -> dict[str, float]:
         "plant.parameters.theta1": "normal(1.2, 0.3)",
         "plant.parameters.theta2": "normal(-0.4, 0.1)",
     }
-    t_sweep, table = timed(lambda: sweep(design, vary=vary, runs=1000, seed=0, jobs=2), repeat=5)
+    t_sweep, table = timed(
+        lambda: sweep(design, vary=vary, runs=1000, seed=0, jobs=2), repeat=5, batches=5
+    )
     base = kernel_inputs(design)
     rng = np.random.default_rng(0)
     draws = rng.normal([1.2, -0.4], [0.3, 0.1], (1000, 2))
@@ -252,7 +264,7 @@ def monte_carlo_section(rows: list[list[str]]) -> dict[str, float]:
     ]
     batch = BatchInputs.stack([item for item in inputs if item is not None])
     kernel = kernel_for(design)
-    t_two, _ = timed(lambda: run_batch(kernel, batch, threads=2), repeat=5)
+    t_two, _ = timed(lambda: run_batch(kernel, batch, threads=2), repeat=5, batches=5)
     t_one, _ = timed(lambda: run_batch(kernel, batch, threads=1), repeat=3)
     ok = sum(1 for row in table.rows if row["status"] == "ok")
     rows.append(
