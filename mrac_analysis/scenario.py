@@ -351,11 +351,12 @@ def _build(document: Mapping[str, Any]) -> Design:
         )
     actuator = _actuator(_table(doc, "actuator", required=False))
     # The report's [experiments] table is checked here, at load time, so that a typo in it is
-    # an error for every command, not only when a report runs (imported late: the experiments
-    # build on scenarios).
-    from .experiments.config import parse_experiments
+    # an error for every command, not only when a report runs. Imported late and only for a
+    # scenario that has the table: the experiments build on scenarios, and import scipy.
+    if "experiments" in doc:
+        from .experiments.config import parse_experiments
 
-    parse_experiments(doc.get("experiments"), n_parameters=p)
+        parse_experiments(doc["experiments"], n_parameters=p)
 
     normalised = _normalised(doc, name=name, title=title, n=n, p=p)
     return Design(
