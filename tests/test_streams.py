@@ -8,6 +8,7 @@ Every refusal is a ScenarioError naming the path (exit code 2 through the CLI).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import threading
@@ -38,7 +39,8 @@ def _feed(path: Path, data: bytes, delay: float = 0.05) -> threading.Thread:
 
     def writer() -> None:
         time.sleep(delay)
-        with open(path, "wb") as handle:
+        # The reader closes its end once it has read past its limit: the rest is refused.
+        with contextlib.suppress(BrokenPipeError), open(path, "wb") as handle:
             for start in range(0, len(data), 4096):  # in pieces, as a slow producer would
                 handle.write(data[start : start + 4096])
                 handle.flush()
