@@ -615,6 +615,12 @@ Output of `benchmarks/bench_simulation.py` (issue 6), run on {datetime.date.toda
   noise-free state (warm 3.3 ms), work buffers passed in from Python (warm +10 %), an inlined
   no-op post step (cold +0.5 s); and, on the previous kernel, `NUMBA_OPT` 1-2 (cold -1 to -3 %,
   warm +4 to +11 %).
+- The kernel's structural switches (RK4 or the sampled estimator, the actuator mode, noise)
+  are module constants, so numba prunes the branches a design does not use: side by side the
+  first run went from 2.42 to 1.99 s (medians of four fresh caches each) and the warm run from
+  2.41 to 2.26 ms, bit-identical on the same 13 scenarios. A study then has one kernel per
+  structure it uses (the report: one more, the sampled estimator of the sample-period study,
+  compiled in the background with the others).
 - Cold numbers swing by +-0.4 s and, between sessions, by 1.5x (the plain-numpy reference took
   843 ms in one session and 1290 ms in another on the same machine): compare the ratios within
   one run.

@@ -232,3 +232,30 @@ def test_kernel_source_binds_one_law(lesson):
         design_with(lesson, {"adaptation.law": "e-mod", "adaptation.mu": 1})
     )
     assert other.digest != source.digest
+
+
+def test_each_structure_has_its_kernel_and_refuses_the_others(lesson):
+    """The integrator, actuator mode and noise are compiled in: inputs of another structure are
+    refused by the Python wrappers and, as a second line, by the compiled kernel itself."""
+    short = design_with(lesson, {"simulation.t_final": 1.0})
+    sampled = design_with(short, {"simulation.method": "sampled", "simulation.sample_period": 0.01})
+    hedged = design_with(short, {"actuator.limit": 2.0, "actuator.mode": "hedge"})
+    noisy = design_with(short, {"uncertainty.noise": {"std": [0.01, 0.01], "seed": 1}})
+    digests = {R.kernel_source_for(d).digest for d in (short, sampled, hedged, noisy)}
+    assert len(digests) == 4
+    kernel = R.kernel_for(short)
+    for other in (sampled, hedged, noisy):
+        inputs = R.kernel_inputs(other)
+        with pytest.raises(ValueError, match="the kernel was compiled for"):
+            R.check_structure(kernel, inputs)
+        with pytest.raises(ValueError, match="do not match the structure"):
+            kernel.run(
+                *inputs.arguments(),
+                np.empty(200),
+                np.empty((200, 6)),
+                np.empty((200, kernel.N_AUX)),
+                np.zeros(kernel.N_METRICS),
+                np.zeros(2, dtype=np.int64),
+            )
+        with pytest.raises(ValueError, match="the kernel was compiled for"):
+            R.run_batch(kernel, R.BatchInputs.stack([inputs]))

@@ -269,9 +269,14 @@ def _run_variants(design: Design | None, background: Precompilation) -> RunTable
 def _later_designs(
     design: Design, config: ExperimentsConfig, selected: Sequence[str], variants: Design | None
 ) -> list[Design]:
-    """The designs with kernels of their own that the excitation and variants studies will run
-    (the gain sweep and the sample-period study share the nominal kernel)."""
+    """The designs with kernels of their own that the later studies will run: the sampled
+    estimator of the sample-period study, the excitation commands, the variants' laws (the
+    gain sweep and the RK4 half of the sample-period study share the nominal kernel)."""
     designs = []
+    if "sample_period" in selected and design.simulation.method != "sampled":
+        sampled = {"simulation.method": "sampled", "simulation.sample_period": design.simulation.dt}
+        with contextlib.suppress(ScenarioError):  # the study reports why it does not apply
+            designs.append(design_with(design, sampled))
     if "excitation" in selected:
         designs += [design_with(design, {"command.r": text}) for text in config.commands.values()]
     if "variants" in selected and variants is not None:

@@ -22,7 +22,7 @@ from ..design import Design
 from ..exceptions import NonFiniteSimulationError
 from ..laws import law_from_options
 from ..validation import as_number, as_positive_definite, as_vector
-from .codegen import KernelSource, kernel_module_source, load_kernel
+from .codegen import KernelSource, KernelStructure, kernel_module_source, load_kernel
 from .metrics import RunMetrics, metrics_from_kernel
 from .trajectory import Trajectory
 
@@ -33,11 +33,13 @@ __all__ = [
     "RawRun",
     "batch_metrics",
     "batch_status",
+    "check_structure",
     "edited_inputs",
     "kernel_for",
     "kernel_inputs",
     "kernel_lyapunov_matrix",
     "kernel_source_for",
+    "kernel_structure",
     "nonfinite_error",
     "run_batch",
     "run_metrics",
@@ -53,7 +55,7 @@ Int2D = npt.NDArray[np.int64]
 _SATURATION = {"clip": 0, "freeze": 1, "hedge": 2}
 _METHOD = {"rk4": 0, "sampled": 1}
 _P_CACHE: weakref.WeakKeyDictionary[Design, Float2D] = weakref.WeakKeyDictionary()
-_SOURCES: dict[tuple[str, str], KernelSource] = {}
+_SOURCES: dict[tuple[str, str, KernelStructure], KernelSource] = {}
 _LOCK = threading.Lock()
 
 
@@ -82,14 +84,43 @@ def kernel_lyapunov_matrix(design: Design) -> Float2D:
     return P
 
 
+def kernel_structure(design: Design) -> KernelStructure:
+    """The structural switches of ``design`` its kernel is compiled with."""
+    return KernelStructure(
+        sampled=design.simulation.method == "sampled",
+        saturation=_SATURATION[design.actuator.mode],
+        has_noise=design.uncertainty.noise is not None,
+    )
+
+
+def _inputs_structure(inputs: KernelInputs | BatchInputs) -> KernelStructure:
+    return KernelStructure(
+        sampled=inputs.method == _METHOD["sampled"],
+        saturation=int(inputs.saturation),
+        has_noise=bool(inputs.has_noise),
+    )
+
+
+def check_structure(kernel: ModuleType, inputs: KernelInputs | BatchInputs) -> None:
+    """Raise ValueError unless ``inputs`` have the structure compiled into ``kernel``."""
+    compiled = KernelStructure(
+        sampled=kernel.K_SAMPLED, saturation=kernel.K_SAT_MODE, has_noise=kernel.K_HAS_NOISE
+    )
+    given = _inputs_structure(inputs)
+    if given != compiled:
+        raise ValueError(f"inputs have {given}, the kernel was compiled for {compiled}")
+
+
 def kernel_source_for(design: Design) -> KernelSource:
-    """The complete kernel module source of ``design`` (its model functions and its law)."""
+    """The complete kernel module source of ``design`` (its model functions, its law and its
+    structure: integrator, actuator mode, noise)."""
     model = design.kernel_source
-    key = (model.digest, design.law.name)
+    structure = kernel_structure(design)
+    key = (model.digest, design.law.name, structure)
     with _LOCK:
         source = _SOURCES.get(key)
     if source is None:
-        source = kernel_module_source(model, design.law.name)
+        source = kernel_module_source(model, design.law.name, structure)
         with _LOCK:
             _SOURCES[key] = source
     return source
@@ -299,6 +330,7 @@ def run_raw(design: Design, inputs: KernelInputs | None = None) -> RawRun:
     if args.law != design.law.name:
         raise ValueError(f"inputs are for law {args.law!r}, the design uses {design.law.name!r}")
     kernel = kernel_for(design)
+    check_structure(kernel, args)
     every = args.record_every
     n_rec = args.n_steps // every + 1 + (1 if args.n_steps % every else 0)
     m = args.z0.shape[0]
@@ -550,6 +582,7 @@ def run_batch(
 
     Results do not depend on ``threads`` or ``parallel``.
     """
+    check_structure(kernel, batch)
     count, m = batch.z0.shape
     final = np.empty((count, m))
     metrics = np.zeros((count, kernel.N_METRICS))
