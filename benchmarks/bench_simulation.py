@@ -626,12 +626,12 @@ Output of `benchmarks/bench_simulation.py` (issue 6), run on {datetime.date.toda
   one run.
 - The batch kernel compiles on the first sweep (about 2 s more); every later process loads both
   from the cache.
-- A first report needs eight kernels (lesson, zero command, robust-variants x six laws). The
-  report starts compiling the later studies' kernels in background processes (one per core,
-  `MRAC_ANALYSIS_COMPILE_JOBS` to change, 0 to turn off) while it runs the nominal run,
-  certificates and first studies, and `variants` compiles its laws' kernels in parallel before
-  running them. Plain subprocesses, not multiprocessing: a spawned worker re-imports the
-  caller's `__main__`.
+- A first report needs eight kernels (the lesson with RK4 and with the sampled estimator, the
+  zero command, the five laws of robust-variants). The report starts compiling the later
+  studies' kernels in background processes (one per core, `MRAC_ANALYSIS_COMPILE_JOBS` to
+  change, 0 to turn off) while it runs the nominal run, certificates and first studies, and
+  `variants` compiles its laws' kernels in parallel before running them. Plain subprocesses,
+  not multiprocessing: a spawned worker re-imports the caller's `__main__`.
 - Warm, the report's time is imports (numpy, sympy, scipy, numba, control, cvxpy, matplotlib:
   about 2 s), certificates (about 1.4 s, mostly the cvxpy import and the 21-solve LMI bisection),
   simulations (about 1 s) and drawing the nine pages (about 3 s: matplotlib's text layout, tick

@@ -197,17 +197,21 @@ class Design:
             unmatched,
         )
 
-    def control_law(self) -> sympy.Expr:
-        """``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` with ``thetahat_i`` symbols."""
+    def control_law_terms(self) -> tuple[sympy.Expr, ...]:
+        """The terms of ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` in the lesson's order
+        (section 3), zero terms left out; ``thetahat_i`` are symbols ``<theta_i>_hat``."""
         plant = self.plant
         r = sympy.Symbol("r")
         hats = [sympy.Symbol(f"{th.name}_hat") for th in plant.parameters]
         kx = [exact_number(float(k)) for k in self.gains.kx]
-        kr = exact_number(float(self.gains.kr))
-        expr = sum((k * x for k, x in zip(kx, plant.states, strict=True)), sympy.S.Zero)
-        expr += kr * r - plant.h
-        expr -= sum((h * phi for h, phi in zip(hats, plant.regressor, strict=True)), sympy.S.Zero)
-        return expr
+        terms = [k * x for k, x in zip(kx, plant.states, strict=True)]
+        terms += [exact_number(float(self.gains.kr)) * r, -plant.h]
+        terms += [-h * phi for h, phi in zip(hats, plant.regressor, strict=True)]
+        return tuple(term for term in terms if term != 0)
+
+    def control_law(self) -> sympy.Expr:
+        """``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` with ``thetahat_i`` symbols."""
+        return sympy.Add(*self.control_law_terms())
 
     def summary(self) -> str:
         """Readable description of the design."""

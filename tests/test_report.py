@@ -568,3 +568,21 @@ def test_sigterm_leaves_the_previous_report_and_no_temporary_files(
     assert "terminated" in err
     assert _snapshot(out) == before
     assert _leftovers(out) == []
+
+
+def test_title_page_control_law_keeps_the_lessons_order(lesson: ma.Design) -> None:
+    """``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` (section 3), not sympy's term order."""
+    import sympy
+
+    terms = lesson.control_law_terms()
+    assert [str(t) for t in terms] == [
+        "-4*x1",
+        "-3*x2",
+        "4*r",
+        "-theta1_hat*sin(x1)",
+        "-theta2_hat*x1*x2",
+    ]
+    assert sympy.expand(lesson.control_law() - sympy.Add(*terms)) == 0
+    text = figures._ordered_sum(terms, figures._hat_names(lesson.plant.parameters))
+    assert text.startswith("-4 x_{1} - 3 x_{2} + 4 r - \\hat{\\theta}_{1}")
+    assert figures._ordered_sum((), {}) == "0"

@@ -248,6 +248,20 @@ def _dotted(latex: str) -> str:
     return rf"\dot{{{base}}}{sep}{sub}"
 
 
+def _ordered_sum(terms: Sequence[sympy.Expr], names: Mapping[sympy.Symbol, str]) -> str:
+    """Mathtext of ``terms`` added in the given order (sympy would sort them)."""
+    text = ""
+    for term in terms:
+        piece = to_mathtext(term, names).strip()
+        if not text:
+            text = "-" + piece[1:].lstrip() if piece.startswith("-") else piece
+        elif piece.startswith("-"):
+            text += " - " + piece[1:].lstrip()
+        else:
+            text += " + " + piece
+    return text or "0"
+
+
 def _rational(value: float) -> sympy.Expr:
     return sympy.nsimplify(float(value), rational=True)
 
@@ -281,7 +295,8 @@ def _model_equations(design: Design, certificates: CertificateSet) -> list[tuple
         lines.append(("reference model", rf"${_dotted(to_mathtext(xm[i]))} = {to_mathtext(rhs)}$"))
     lines.append(("command", rf"$r(t) = {to_mathtext(design.reference.command)}$"))
     hats = _hat_names(plant.parameters)
-    lines.append(("control law", rf"$u = {to_mathtext(design.control_law(), hats)}$"))
+    law = _ordered_sum(design.control_law_terms(), hats)
+    lines.append(("control law", rf"$u = {law}$"))
     e = [sympy.Symbol(f"e{i + 1}") for i in range(plant.n_states)]
     exact = certificates.lyapunov.P_exact
     if exact is not None:
