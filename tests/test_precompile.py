@@ -113,6 +113,14 @@ def test_a_failed_worker_only_means_compiling_here(lesson, cache, monkeypatch):
     assert ma.simulate(design).metrics().peak_tracking_error >= 0  # compiled in-process
 
 
+def test_no_interpreter_to_start_means_compiling_here(lesson, cache, monkeypatch):
+    design = _designs(lesson, 0.736)[0]
+    monkeypatch.setattr(pc.sys, "executable", str(cache / "no-such-python"))
+    handle = pc.precompile([design], jobs=1)
+    assert handle.wait() is True  # nothing was started, so nothing failed
+    assert not pc.is_cached(kernel_source_for(design))
+
+
 def test_leaving_with_an_error_stops_the_workers(lesson, cache):
     designs = _designs(lesson, 0.734)
     start = time.monotonic()

@@ -162,13 +162,16 @@ def precompile(designs: Iterable[Design], *, jobs: int | None = None) -> Precomp
     }
     handles = []
     for batch in jobs_of:
-        worker = subprocess.Popen(
-            [sys.executable, "-m", __name__],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            env=env,
-        )
+        try:
+            worker = subprocess.Popen(
+                [sys.executable, "-m", __name__],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                env=env,
+            )
+        except OSError:  # no interpreter to start (embedded Python): compile in this process
+            break
         assert worker.stdin is not None
         try:
             pickle.dump(batch, worker.stdin)
