@@ -1,6 +1,6 @@
 """Compile the kernels a study will need in other processes, while this one works.
 
-Every (model, law) pair has its own compiled kernel (see :mod:`.codegen`), and a first compile
+Every (model, law, structure) has its own compiled kernel (see :mod:`.codegen`), and a first compile
 takes a few seconds of a single core; a first report needs eight of them. :func:`precompile`
 hands the kernels not yet in the on-disk cache to worker processes, which compile them into that
 cache; when this process later loads them it finds the machine code there instead of compiling
@@ -41,7 +41,7 @@ def _compile(text: str, digest: str, law: str, arguments: tuple[Any, ...]) -> No
     """Write and import the kernel module, then call ``run`` once with zero steps, which compiles
     it for the signature every real run has and saves it to the cache."""
     kernel = load_kernel(KernelSource(text=text, digest=digest, law=law))
-    m = arguments[5].shape[0]
+    m = arguments[5].shape[0]  # z0, the augmented state [x, xm, thetahat]
     kernel.run(
         *arguments,
         np.empty(1),
