@@ -255,11 +255,7 @@ def kernel_module_source(
     """
     structure = KernelStructure() if structure is None else structure
     if source.law is not None:
-        if source.law != law or source.structure != structure:
-            raise ValueError(
-                f"kernel source is bound to law {source.law!r} and {source.structure}, not "
-                f"{law!r} and {structure}"
-            )
+        _check_binding(source, law, structure)
         return source
     try:
         cls = LAWS[law]
@@ -280,6 +276,20 @@ def kernel_module_source(
     return KernelSource(text=text, digest=_digest(text + law_sources), law=law, structure=structure)
 
 
+def _check_binding(
+    source: KernelSource, law: str | None, structure: KernelStructure | None
+) -> None:
+    """Raise ValueError if the complete ``source`` is bound to another law or structure (None:
+    either is fine)."""
+    if (law is not None and law != source.law) or (
+        structure is not None and source.structure is not None and structure != source.structure
+    ):
+        raise ValueError(
+            f"kernel source is bound to law {source.law!r} and {source.structure}, not "
+            f"{law!r} and {structure}"
+        )
+
+
 def kernel_path(source: KernelSource) -> Path:
     """The file the kernel module of ``source`` is written to (numba caches beside it)."""
     return cache_directory() / "kernels" / f"kernel_{source.digest}.py"
@@ -298,13 +308,8 @@ def load_kernel(
         if law is None:
             raise ValueError("load_kernel: give the adaptive law to bind to the model source")
         source = kernel_module_source(source, law, structure)
-    elif (law is not None and law != source.law) or (
-        structure is not None and structure != source.structure
-    ):
-        raise ValueError(
-            f"kernel source is bound to law {source.law!r} and {source.structure}, not "
-            f"{law!r} and {structure}"
-        )
+    else:
+        _check_binding(source, law, structure)
     with _LOCK:
         module = _LOADED.get(source.digest)
         if module is not None:

@@ -17,7 +17,7 @@ import subprocess
 import sys
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,19 +37,12 @@ def is_cached(source: KernelSource) -> bool:
     return any(path.parent.joinpath("__pycache__").glob(f"{path.stem}.run-*.nbi"))
 
 
-def _compile(text: str, digest: str, law: str, arguments: tuple[Any, ...]) -> None:
-    """Write and import the kernel module, then call ``run`` once with zero steps, which compiles
-    it for the signature every real run has and saves it to the cache."""
-    kernel = load_kernel(KernelSource(text=text, digest=digest, law=law))
-    m = arguments[5].shape[0]  # z0, the augmented state [x, xm, thetahat]
-    kernel.run(
-        *arguments,
-        np.empty(1),
-        np.empty((1, m)),
-        np.empty((1, kernel.N_AUX)),
-        np.zeros(kernel.N_METRICS),
-        np.zeros(2, dtype=np.int64),
-    )
+def _compile(source: KernelSource, inputs: KernelInputs) -> None:
+    """Import the kernel module and run it once with zero steps, which compiles ``run`` for the
+    signature every real run has and saves it to the cache."""
+    from .run import run_kernel
+
+    run_kernel(load_kernel(source), inputs)
 
 
 def _worker() -> None:
@@ -59,8 +52,8 @@ def _worker() -> None:
     ``__main__``, which breaks scripts without an ``if __name__ == "__main__"`` guard, and a
     forked one may deadlock on threads numba or BLAS started in the parent.
     """
-    for text, digest, law, arguments in pickle.load(sys.stdin.buffer):
-        _compile(text, digest, law, arguments)
+    for source, inputs in pickle.load(sys.stdin.buffer):
+        _compile(source, inputs)
 
 
 @dataclass
@@ -150,10 +143,9 @@ def precompile(designs: Iterable[Design], *, jobs: int | None = None) -> Precomp
     workers = min(jobs, len(pending))
     if workers <= 0:
         return Precompilation()
-    jobs_of: list[list[tuple[Any, ...]]] = [[] for _ in range(workers)]
-    for i, (digest, (source, design)) in enumerate(pending.items()):
-        arguments = _tiny_inputs(design).arguments()
-        jobs_of[i % workers].append((source.text, digest, source.law or "", arguments))
+    jobs_of: list[list[tuple[KernelSource, KernelInputs]]] = [[] for _ in range(workers)]
+    for i, (source, design) in enumerate(pending.values()):
+        jobs_of[i % workers].append((source, _tiny_inputs(design)))
     env = {
         **os.environ,
         "MRAC_ANALYSIS_CACHE": str(cache_directory()),

@@ -42,6 +42,7 @@ __all__ = [
     "kernel_structure",
     "nonfinite_error",
     "run_batch",
+    "run_kernel",
     "run_metrics",
     "run_raw",
     "signal_names",
@@ -329,7 +330,11 @@ def run_raw(design: Design, inputs: KernelInputs | None = None) -> RawRun:
     args = kernel_inputs(design) if inputs is None else inputs
     if args.law != design.law.name:
         raise ValueError(f"inputs are for law {args.law!r}, the design uses {design.law.name!r}")
-    kernel = kernel_for(design)
+    return run_kernel(kernel_for(design), args)
+
+
+def run_kernel(kernel: ModuleType, args: KernelInputs) -> RawRun:
+    """Call ``kernel.run`` with ``args`` into freshly allocated record buffers."""
     check_structure(kernel, args)
     every = args.record_every
     n_rec = args.n_steps // every + 1 + (1 if args.n_steps % every else 0)
