@@ -35,6 +35,7 @@ from .design import Design
 from .exceptions import ScenarioError
 from .experiments.runs import METRIC_COLUMNS
 from .experiments.table import RunTable
+from .io import check_output_file
 from .laws import LAWS
 from .scenario import design_with
 from .simulation.codegen import KernelSource, load_kernel
@@ -543,7 +544,7 @@ def sweep(
     if chunk_size is not None and chunk_size < 1:
         raise ScenarioError(f"--chunk-size: expected a whole number >= 1, got {chunk_size!r}")
     if out is not None:
-        _check_output(Path(out))
+        check_output_file(out)
 
     labels = _plan(design, grid_items, vary_items, runs, seed)
     keys = [key for key, _ in grid_items] + [key for key, _ in vary_items]
@@ -594,11 +595,3 @@ def sweep(
     if out is not None:
         table.to_csv(out)
     return table
-
-
-def _check_output(path: Path) -> None:
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise ScenarioError(f"{path}: output directory {parent} does not exist")
-    if path.is_dir():
-        raise ScenarioError(f"{path}: is a directory; give a file name")

@@ -116,7 +116,14 @@ def _snapshot(directory: Path) -> dict[str, bytes]:
 
 
 def _leftovers(out: Path) -> list[Path]:
-    return sorted(out.parent.glob(f".{out.name}.tmp-*"))
+    """Staging left by a run: versions ``.current`` does not point to, temporary links, and the
+    ``.OUT.tmp-*`` directories of older versions beside OUT."""
+    current = (out / ".current").readlink().name if (out / ".current").is_symlink() else None
+    inside = [] if not out.is_dir() else [p for p in out.iterdir() if p.name != current]
+    return sorted(
+        [p for p in inside if p.name.startswith((".v-", ".link-", ".tmp-"))]
+        + list(out.parent.glob(f".{out.name}.tmp-*"))
+    )
 
 
 # --------------------------------------------------------------------------- the report
@@ -371,7 +378,7 @@ def test_concurrent_runs_are_serialised_by_the_lock(tmp_path: Path) -> None:
         assert not entered.is_set()
     worker.join(timeout=10)
     assert entered.is_set()
-    assert (out / ".lock").exists()
+    assert list(out.iterdir()) == []  # the directory itself is locked: no lock file
 
 
 def test_progress_reports_every_step(short_design: ma.Design, tmp_path: Path) -> None:

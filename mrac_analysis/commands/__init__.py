@@ -8,9 +8,10 @@ Each defines ``add_parser(subparsers)`` registering its arguments and a handler
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from ..exceptions import ScenarioError
+from ..io import check_output_file
+
+__all__ = ["SCENARIO_HELP", "add_scenario_argument", "check_output_file"]
 
 SCENARIO_HELP = (
     "scenario: a TOML file or a built-in name (default: the lesson scenario 'lesson-18-2')"
@@ -20,12 +21,3 @@ SCENARIO_HELP = (
 def add_scenario_argument(parser: argparse.ArgumentParser) -> None:
     """The optional positional SCENARIO argument shared by the commands."""
     parser.add_argument("scenario", nargs="?", default=None, help=SCENARIO_HELP)
-
-
-def check_output_file(path: Path) -> None:
-    """Fail early, as bad input, when ``path`` cannot be an output file."""
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise ScenarioError(f"{path}: output directory {parent} does not exist")
-    if path.is_dir():
-        raise ScenarioError(f"{path}: is a directory; give a file name")

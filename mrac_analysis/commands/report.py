@@ -30,7 +30,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         type=Path,
         default=None,
         metavar="DIR",
-        help="output directory (default: reports/<scenario name>/)",
+        help="output directory (default: reports/<scenario name>/; a name that is not a plain "
+        "directory name, e.g. with '/' or starting with '.', is refused)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
@@ -48,15 +49,32 @@ def _terminate(signum: int, frame: FrameType | None) -> None:
     raise SystemExit(128 + signum)
 
 
+def _stopped(how: str, out: Path, before: tuple[str | None, ...]) -> str:
+    """What an interrupted run says about OUT: checked, not assumed (the signal may arrive
+    just after the new report was switched in)."""
+    from ..report.build import report_contents
+
+    if report_contents(out) == before:
+        return f"mrac-analysis: {how}; {out} is unchanged"
+    return f"mrac-analysis: {how} after the new report was installed; {out} holds the new report"
+
+
 def run(args: argparse.Namespace) -> int:
+    from ..exceptions import ScenarioError
+    from ..io import directory_for_name
     from ..report import build_report
+    from ..report.build import report_contents
     from ..scenario import load_scenario
 
     design = load_scenario(args.scenario)
-    out = args.out if args.out is not None else Path("reports") / design.name
+    try:
+        out = args.out if args.out is not None else directory_for_name(design.name)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{args.scenario}: {exc}" if args.scenario else str(exc)) from None
     experiments = None
     if args.experiments is not None:
         experiments = [name for item in args.experiments for name in item.split(",") if name]
+    before = report_contents(out)
     # SIGTERM must unwind like Ctrl-C so the staging directory is removed and the lock released.
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
@@ -64,10 +82,10 @@ def run(args: argparse.Namespace) -> int:
         result = build_report(design, out, experiments=experiments, quiet=args.quiet)
     except SystemExit as exc:
         if exc.code == EXIT_TERMINATED:
-            print(f"mrac-analysis: terminated; {out} is unchanged", file=sys.stderr)
+            print(_stopped("terminated", out, before), file=sys.stderr)
         raise
     except KeyboardInterrupt:
-        print(f"mrac-analysis: interrupted; {out} is unchanged", file=sys.stderr)
+        print(_stopped("interrupted", out, before), file=sys.stderr)
         return 130
     finally:
         if main_thread:

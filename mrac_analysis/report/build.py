@@ -9,10 +9,20 @@
 
 It runs the nominal simulation, the certificates and the experiments selected by the scenario's
 ``[experiments]`` table (:mod:`mrac_analysis.experiments.config`), then renders what they returned —
-the report computes nothing of its own. Output goes to a temporary directory beside ``out_dir``
-(same filesystem) and each file is renamed into place only when all of them are complete, so an
-interrupted or failed run leaves the previous report as it was and no temporary files. A lock
-(``out_dir/.lock``) serialises concurrent runs into the same directory.
+the report computes nothing of its own.
+
+Output layout (``OUT`` is ``out_dir``)::
+
+    OUT/report.pdf         -> .current/report.pdf      (and trajectory.csv, summary.csv,
+    OUT/.current           -> .v-1a2b3c4d               certificates.json likewise)
+    OUT/.v-1a2b3c4d/       the four files of one complete run
+
+A run writes a new ``OUT/.v-*`` directory (inside OUT, so the final rename never crosses a
+filesystem, and OUT may be a mount point) and switches to it by renaming one new ``.current``
+link over the old one: the whole report changes in one atomic step, and an interrupted or failed
+run, or one killed at any moment, leaves the previous report. Versions no link points to are
+removed once the switch is made, and by the next run after a kill. The directory itself is
+locked (``flock`` on its descriptor; no lock file), which serialises concurrent runs into it.
 """
 
 from __future__ import annotations
@@ -21,10 +31,13 @@ import contextlib
 import copy
 import errno
 import fcntl
+import hashlib
 import json
 import os
+import re
+import secrets
 import shutil
-import tempfile
+import stat
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -47,7 +60,7 @@ from ..experiments.config import (
 from ..experiments.excitation import excitation_study
 from ..experiments.gain_sweep import gain_sweep
 from ..experiments.table import RunTable
-from ..io import write_text_atomically
+from ..io import directory_for_name, write_text_atomically
 from ..scenario import design_from_document, design_with, load_scenario
 from ..simulation import Trajectory, simulate
 from ..simulation.precompile import Precompilation, precompile
@@ -56,7 +69,14 @@ from .pdf import pdf_metadata, write_pdf
 from .progress import Progress, TerminalProgress
 from .tables import summary_table
 
-__all__ = ["REPORT_FILES", "ReportResult", "ReportResults", "build_report", "run_experiments"]
+__all__ = [
+    "REPORT_FILES",
+    "ReportResult",
+    "ReportResults",
+    "build_report",
+    "report_contents",
+    "run_experiments",
+]
 
 REPORT_FILES: tuple[str, ...] = (
     "report.pdf",
@@ -67,6 +87,13 @@ REPORT_FILES: tuple[str, ...] = (
 """The files a report writes into its directory."""
 
 LOCK_NAME = ".lock"
+"""The lock file of older versions (now the directory itself is locked); removed when found."""
+CURRENT_NAME = ".current"
+"""``OUT/.current``: link to the version directory holding the installed report."""
+VERSION_PREFIX = ".v-"
+LINK_PREFIX = ".link-"
+_VERSION = re.compile(r"\.v-[0-9a-f]{8}")
+_LINK = re.compile(r"\.link-[0-9a-f]{8}")
 
 
 @dataclass(frozen=True)
@@ -455,16 +482,24 @@ def report_pages(results: ReportResults) -> list[tuple[str, Callable[[], Any]]]:
 
 @contextlib.contextmanager
 def _locked(out_dir: Path) -> Iterator[None]:
-    """Hold an exclusive ``flock`` on ``out_dir/.lock`` (created if needed)."""
+    """Hold an exclusive ``flock`` on the directory ``out_dir`` itself (created if needed).
+
+    Locking the directory's own descriptor leaves no lock file behind and opens nothing inside
+    the directory, so nothing planted there (a ``.lock`` symlink) can be followed.
+    """
     while True:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        path = out_dir / LOCK_NAME
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            fd = os.open(out_dir, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+        except OSError as exc:
+            raise _named(exc, out_dir) from exc
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
-            # Another run may have removed the directory while we waited: lock the live file.
+            # Another run may have removed the directory while we waited: lock the live one.
             try:
-                same = os.stat(path).st_ino == os.fstat(fd).st_ino
+                live = os.stat(out_dir)
+                mine = os.fstat(fd)
+                same = (live.st_dev, live.st_ino) == (mine.st_dev, mine.st_ino)
             except FileNotFoundError:
                 same = False
         except BaseException:
@@ -479,7 +514,32 @@ def _locked(out_dir: Path) -> Iterator[None]:
         os.close(fd)
 
 
+def _named(exc: OSError, path: Path) -> OSError:
+    """``exc`` naming the directory the user gave, not a temporary or parent path."""
+    if exc.errno is None:
+        return exc
+    return OSError(exc.errno, exc.strerror, str(path))
+
+
+def _as_users(exc: OSError, out_dir: Path) -> OSError:
+    """``exc`` naming what the user knows: ``OUT/report.pdf`` for a file staged as
+    ``OUT/.v-*/report.pdf`` (or its temporary), ``OUT`` for the layout's own links, a full
+    disk that named no file at all; anything else (a scenario file read) is left as it is."""
+    if exc.errno is None:
+        return exc
+    if exc.filename is None:
+        return OSError(exc.errno, exc.strerror, str(out_dir))
+    path = Path(os.fsdecode(exc.filename))
+    if path.parent == out_dir and path.name.startswith("."):
+        return OSError(exc.errno, exc.strerror, str(out_dir))
+    if path.parent.parent == out_dir and _VERSION.fullmatch(path.parent.name):
+        name = path.name if path.name in REPORT_FILES else None
+        return OSError(exc.errno, exc.strerror, str(out_dir / name) if name else str(out_dir))
+    return exc
+
+
 def _check_directory(out_dir: Path) -> None:
+    """Refuse, before anything runs, an output that cannot hold the report."""
     if out_dir.exists() and not out_dir.is_dir():
         raise NotADirectoryError(errno.ENOTDIR, "exists and is not a directory", str(out_dir))
     for parent in out_dir.parents:
@@ -489,26 +549,189 @@ def _check_directory(out_dir: Path) -> None:
                     errno.ENOTDIR, f"{parent} is not a directory", str(out_dir)
                 )
             break
+    if not out_dir.is_dir():
+        return
+    for name in REPORT_FILES:
+        if (out_dir / name).is_dir() and not (out_dir / name).is_symlink():
+            raise IsADirectoryError(errno.EISDIR, "is a directory", str(out_dir / name))
+    current = out_dir / CURRENT_NAME
+    if current.exists() and not current.is_symlink():
+        raise FileExistsError(
+            errno.EEXIST,
+            "exists and is not the report's link to its current version; move it away",
+            str(current),
+        )
 
 
-def _install(staging: Path, out_dir: Path, names: Sequence[str]) -> dict[str, Path]:
-    """Rename each staged file over its final name; fsync the directory."""
-    files: dict[str, Path] = {}
-    for name in names:
-        os.replace(staging / name, out_dir / name)
-        files[name] = out_dir / name
-    with contextlib.suppress(OSError):
-        fd = os.open(out_dir, os.O_RDONLY)
+# Layout: OUT/report.pdf -> .current/report.pdf (and so on), OUT/.current -> .v-XXXXXXXX, the
+# directory holding the four files of one complete run. A new report is written into a new
+# .v-* directory and switched to by renaming one new .current link over the old one.
+
+
+def _random_name(prefix: str) -> str:
+    return f"{prefix}{secrets.token_hex(4)}"
+
+
+def _current_version(out_dir: Path) -> str | None:
+    """The ``.v-*`` directory ``OUT/.current`` points to, if it is one of ours."""
+    try:
+        target = os.readlink(out_dir / CURRENT_NAME)
+    except OSError:
+        return None
+    return target if _VERSION.fullmatch(target) else None
+
+
+def _new_version(out_dir: Path) -> Path:
+    """A new, empty ``OUT/.v-*`` directory: made before the long run, so that a read-only or
+    otherwise unwritable OUT is reported at once (naming OUT, not the new directory)."""
+    while True:
+        version = out_dir / _random_name(VERSION_PREFIX)
         try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-    return files
+            os.mkdir(version, 0o777)  # the umask decides, as for any directory a user makes
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise _named(exc, out_dir) from exc
+        return version
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+    try:
+        os.fsync(fd)
+    except OSError as exc:
+        if exc.errno not in (errno.EINVAL, errno.EROFS):  # a directory that cannot be synced
+            raise
+    finally:
+        os.close(fd)
+
+
+def _point(out_dir: Path, name: str, target: str) -> None:
+    """Make ``OUT/name`` a symbolic link to ``target`` in one rename (never following what
+    ``name`` was: a link planted there is replaced, not written through)."""
+    temporary = out_dir / _random_name(LINK_PREFIX)
+    os.symlink(target, temporary)
+    try:
+        os.replace(temporary, out_dir / name)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(temporary)
+        raise
+
+
+def _is_linked(out_dir: Path, name: str) -> bool:
+    try:
+        return os.readlink(out_dir / name) == f"{CURRENT_NAME}/{name}"
+    except OSError:
+        return False
+
+
+def _adopt_plain_files(out_dir: Path) -> None:
+    """Turn a directory written by an older version (four plain files) into the layout without
+    changing what any name shows at any moment: the plain files are hard-linked (or copied)
+    into a version of their own, ``.current`` points at it, and only then is each name
+    replaced by its link, which shows the same bytes."""
+    if _current_version(out_dir) is None:
+        version = _new_version(out_dir)
+        for name in REPORT_FILES:
+            source = out_dir / name
+            if not source.is_file() or source.is_symlink():
+                continue
+            try:
+                os.link(source, version / name)
+            except OSError:  # a filesystem without hard links
+                shutil.copy2(source, version / name)
+            _fsync(version / name)
+        _fsync(version)
+        _point(out_dir, CURRENT_NAME, version.name)
+    for name in REPORT_FILES:
+        if not _is_linked(out_dir, name):
+            _point(out_dir, name, f"{CURRENT_NAME}/{name}")
+    _fsync(out_dir)
+
+
+def _switch(out_dir: Path, version: Path) -> None:
+    """Install the complete report in ``version``: the one rename that changes what OUT shows."""
+    for name in REPORT_FILES:
+        _fsync(version / name)
+    _fsync(version)
+    _adopt_plain_files(out_dir)
+    _point(out_dir, CURRENT_NAME, version.name)
+    _fsync(out_dir)
+
+
+def _remove_stale(out_dir: Path) -> None:
+    """Remove what killed runs left: ``.v-*`` directories ``.current`` does not point to and
+    temporary links. Called with the lock held, so no live run of ours is writing them."""
+    current = _current_version(out_dir)
+    with os.scandir(out_dir) as entries:
+        for entry in entries:
+            if entry.name == current:
+                continue
+            if _VERSION.fullmatch(entry.name) and entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(entry.path, ignore_errors=True)
+            elif _LINK.fullmatch(entry.name) and entry.is_symlink():
+                with contextlib.suppress(OSError):
+                    os.unlink(entry.path)
+    _remove_legacy(out_dir)
+
+
+def _remove_legacy(out_dir: Path) -> None:
+    """Remove an older version's lock file and the staging directories it left beside OUT
+    (``.OUT.tmp-*`` holding only report files), unless an older version is running there."""
+    try:
+        fd = os.open(out_dir / LOCK_NAME, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError:
+        return  # none, or not a plain file: not ours to touch
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_size != 0:
+            return
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return  # an older version is writing this report now
+        pattern = re.compile(rf"\.{re.escape(out_dir.name)}\.tmp-[a-z0-9_]{{8}}")
+        with os.scandir(out_dir.parent) as entries:
+            for entry in entries:
+                if (
+                    pattern.fullmatch(entry.name)
+                    and entry.is_dir(follow_symlinks=False)
+                    and all(_legacy_staged(name) for name in os.listdir(entry.path))
+                ):
+                    shutil.rmtree(entry.path, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            os.unlink(out_dir / LOCK_NAME)
+    except OSError:
+        return
+    finally:
+        os.close(fd)
+
+
+def _legacy_staged(name: str) -> bool:
+    return name in REPORT_FILES or (
+        name.endswith(".tmp") and any(name.startswith(f".{file}.") for file in REPORT_FILES)
+    )
+
+
+def report_contents(out_dir: str | os.PathLike[str]) -> tuple[str | None, ...]:
+    """SHA-256 of what each of the report's names in ``out_dir`` shows (None when missing).
+
+    Two equal answers mean the report a user opens has not changed, whatever the layout
+    underneath (an older version's plain files, links into a version directory).
+    """
+    digests: list[str | None] = []
+    for name in REPORT_FILES:
+        try:
+            digests.append(hashlib.sha256((Path(out_dir) / name).read_bytes()).hexdigest())
+        except OSError:
+            digests.append(None)
+    return tuple(digests)
 
 
 def build_report(
     design: Design,
-    out_dir: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str] | None = None,
     *,
     experiments: Sequence[str] | ExperimentsConfig | None = None,
     quiet: bool = True,
@@ -520,9 +743,12 @@ def build_report(
     ----------
     design : Design
         The scenario to report on (the lesson scenario gives the lesson report).
-    out_dir : path
-        Directory to write into (created if needed). Existing report files are replaced only
-        when every new one is complete.
+    out_dir : path, optional
+        Directory to write into (created if needed); default ``reports/<design name>``
+        (:func:`~mrac_analysis.io.directory_for_name`: a name that is not one plain directory
+        name is refused). The four names in it are links into a version directory
+        (``.current/``), and the new report replaces the previous one in a single rename once
+        every new file is complete.
     experiments : sequence of str or ExperimentsConfig, optional
         Which experiments to run (see :func:`run_experiments`); default: the scenario's
         ``[experiments]`` table, which defaults to all of them.
@@ -540,12 +766,15 @@ def build_report(
     NonFiniteSimulationError
         The nominal run failed; nothing is written.
     ScenarioError
-        Invalid ``[experiments]`` settings; nothing is written.
+        Invalid ``[experiments]`` settings, or no ``out_dir`` and a name that cannot be a
+        directory name; nothing is written.
     OSError
         ``out_dir`` cannot be created or written (``NotADirectoryError``, ``PermissionError``,
-        ...; ``filename`` names the path).
+        ...; ``filename`` names ``out_dir`` or the report file at fault). Checked before the
+        experiments run where it can be (a read-only directory), else after (a full disk),
+        leaving the previous report in either case.
     """
-    out = Path(out_dir)
+    out = Path(out_dir) if out_dir is not None else directory_for_name(design.name)
     _check_directory(out)
     if progress is None and not quiet:
         with TerminalProgress() as bar:
@@ -554,8 +783,8 @@ def build_report(
     n_pages = 5 + len([name for name in config.run if name != "nominal"])
     created = not out.exists()
     with _locked(out):
-        staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-        succeeded = False
+        _remove_stale(out)
+        staging = _new_version(out)
         try:
             results = run_experiments(
                 design, experiments=config, progress=progress, extra_steps=n_pages + 1
@@ -596,15 +825,22 @@ def build_report(
             summary.to_csv(staging / "summary.csv")
             document = json.dumps(results.certificates.to_dict(), indent=2, allow_nan=False)
             write_text_atomically(staging / "certificates.json", document + "\n")
-            files = _install(staging, out, REPORT_FILES)
+            _switch(out, staging)
+            files = {name: out / name for name in REPORT_FILES}
             timings["write"] = time.perf_counter() - start
             if progress is not None:
                 progress("done", total, total)
-            succeeded = True
+        except OSError as exc:
+            raise _as_users(exc, out) from exc
         finally:
-            shutil.rmtree(staging, ignore_errors=True)
-            if not succeeded and created:
-                _remove_if_only_lock(out)
+            # What decides is what .current shows, not how far this code got: an interrupt
+            # just after the switch must not delete the report it installed.
+            if _current_version(out) == staging.name:
+                _remove_stale(out)
+            else:
+                shutil.rmtree(staging, ignore_errors=True)
+                if created:
+                    _remove_if_empty(out)
     return ReportResult(
         out_dir=out,
         files=files,
@@ -615,9 +851,7 @@ def build_report(
     )
 
 
-def _remove_if_only_lock(out_dir: Path) -> None:
+def _remove_if_empty(out_dir: Path) -> None:
     """Undo creating ``out_dir`` for a run that wrote nothing (while still holding the lock)."""
     with contextlib.suppress(OSError):
-        if [p.name for p in out_dir.iterdir()] == [LOCK_NAME]:
-            (out_dir / LOCK_NAME).unlink()
-            out_dir.rmdir()
+        out_dir.rmdir()

@@ -11,10 +11,15 @@ are the same either way, because the cache holds exactly what this process would
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import os
 import pickle
+import signal
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
@@ -45,13 +50,59 @@ def _compile(source: KernelSource, inputs: KernelInputs) -> None:
     run_kernel(load_kernel(source), inputs)
 
 
-def _worker() -> None:
-    """``python -m mrac_analysis.simulation.precompile``: compile the pickled jobs on stdin.
+PARENT_POLL_S = 0.2
+"""How often a worker checks that the process that started it is still alive."""
+
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _worker_command() -> list[str]:
+    """The worker's command line: it is told who its parent is, to end with it."""
+    started_by_main_thread = threading.current_thread() is threading.main_thread()
+    return [
+        sys.executable,
+        "-m",
+        __name__,
+        str(os.getpid()),
+        "main" if started_by_main_thread else "thread",
+    ]
+
+
+def _exit_with_parent(parent: int, *, death_signal: bool) -> None:
+    """End this process as soon as ``parent`` (the process that started it) is gone.
+
+    A parent killed outright (SIGKILL, the OOM killer) cannot stop its workers, which would
+    otherwise compile on for many seconds. On Linux the kernel sends SIGKILL when the parent
+    dies (``PR_SET_PDEATHSIG``; only when the parent's main thread started the worker, since
+    the signal follows the starting thread, not the process); everywhere a daemon thread also
+    watches for being handed to another parent (``os.getppid()`` changes), every
+    :data:`PARENT_POLL_S` seconds.
+    """
+    if death_signal and sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent:  # the parent died before the signal was set up
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
+
+
+def _worker(argv: list[str]) -> None:
+    """``python -m mrac_analysis.simulation.precompile PARENT main|thread``: compile the
+    pickled jobs on stdin, for as long as the parent process lives.
 
     A plain subprocess rather than ``multiprocessing``: a spawned worker re-imports the caller's
     ``__main__``, which breaks scripts without an ``if __name__ == "__main__"`` guard, and a
     forked one may deadlock on threads numba or BLAS started in the parent.
     """
+    if argv:
+        _exit_with_parent(int(argv[0]), death_signal=argv[1:2] == ["main"])
     for source, inputs in pickle.load(sys.stdin.buffer):
         _compile(source, inputs)
 
@@ -156,7 +207,7 @@ def precompile(designs: Iterable[Design], *, jobs: int | None = None) -> Precomp
     for batch in jobs_of:
         try:
             worker = subprocess.Popen(
-                [sys.executable, "-m", __name__],
+                _worker_command(),
                 stdin=subprocess.PIPE,
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
@@ -175,4 +226,4 @@ def precompile(designs: Iterable[Design], *, jobs: int | None = None) -> Precomp
 
 
 if __name__ == "__main__":
-    _worker()
+    _worker(sys.argv[1:])
