@@ -835,12 +835,10 @@ def build_report(
         finally:
             # What decides is what .current shows, not how far this code got: an interrupt
             # just after the switch must not delete the report it installed.
-            if _current_version(out) == staging.name:
-                _remove_stale(out)
-            else:
-                shutil.rmtree(staging, ignore_errors=True)
-                if created:
-                    _remove_if_empty(out)
+            installed = _current_version(out) == staging.name
+            _remove_stale(out)  # the staging unless installed, or a half-adopted old report
+            if not installed and created:
+                _remove_if_empty(out)
     return ReportResult(
         out_dir=out,
         files=files,
