@@ -246,7 +246,7 @@ def _replace(target: _Target, data: bytes) -> None:
         else:
             mode = stat.S_IMODE(target.info.st_mode) & 0o777
             owner = (target.info.st_uid, target.info.st_gid)
-            if owner != (os.getuid(), os.getgid()):
+            if hasattr(os, "fchown") and owner != (os.getuid(), os.getgid()):
                 with contextlib.suppress(OSError):  # only root may give a file away
                     os.fchown(fd, *owner)
         os.fchmod(fd, mode)

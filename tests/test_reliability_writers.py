@@ -925,3 +925,21 @@ def test_a_worker_ends_when_its_parent_is_killed(death_signal):
         os.close(write_end)
         with contextlib.suppress(ProcessLookupError):
             parent.kill()
+
+
+def test_report_refuses_nul_in_out_as_bad_input(tmp_path, capsys):
+    code = main(["report", "--out", f"{tmp_path}/a\0b", "--quiet", "--experiments", "nominal"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "NUL" in err
+    assert _listing(tmp_path) == []
+
+
+@posix_only
+def test_a_planted_fifo_among_the_report_names_is_never_read_or_written(quick, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / "summary.csv")
+    assert build_module.report_contents(out)[2].startswith("not a file")  # did not block
+    quick(out)
+    assert os.readlink(out / "summary.csv") == ".current/summary.csv"

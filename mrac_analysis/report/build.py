@@ -540,6 +540,8 @@ def _as_users(exc: OSError, out_dir: Path) -> OSError:
 
 def _check_directory(out_dir: Path) -> None:
     """Refuse, before anything runs, an output that cannot hold the report."""
+    if "\0" in str(out_dir):
+        raise ScenarioError(f"{str(out_dir)!r}: an output directory cannot contain a NUL character")
     if out_dir.exists() and not out_dir.is_dir():
         raise NotADirectoryError(errno.ENOTDIR, "exists and is not a directory", str(out_dir))
     for parent in out_dir.parents:
@@ -722,9 +724,14 @@ def report_contents(out_dir: str | os.PathLike[str]) -> tuple[str | None, ...]:
     """
     digests: list[str | None] = []
     for name in REPORT_FILES:
+        path = Path(out_dir) / name
         try:
-            digests.append(hashlib.sha256((Path(out_dir) / name).read_bytes()).hexdigest())
-        except OSError:
+            info = path.stat()
+            if stat.S_ISREG(info.st_mode):
+                digests.append(hashlib.sha256(path.read_bytes()).hexdigest())
+            else:  # a planted FIFO or device: never read (it could block), only identified
+                digests.append(f"not a file: {info.st_mode:o} {info.st_dev}:{info.st_ino}")
+        except (OSError, ValueError):
             digests.append(None)
     return tuple(digests)
 
