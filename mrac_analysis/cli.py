@@ -95,15 +95,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         if getattr(args, "debug", False):
             raise
         print(
-            f"mrac-analysis: internal error: {type(exc).__name__}: {exc} (rerun with --debug "
-            "for the traceback and please report it)",
+            f"mrac-analysis: internal error: {type(exc).__name__}: {one_line(str(exc))} (rerun "
+            "with --debug for the traceback and please report it)",
             file=sys.stderr,
         )
         return EXIT_FAILED
 
 
+MAX_MESSAGE_LENGTH = 2000
+"""Longest error message printed in full (one that quotes a huge input is shortened)."""
+
+
 def _fail(args: Any, exc: BaseException, code: int) -> int:
     if getattr(args, "debug", False):
         traceback.print_exception(exc)
-    print(f"mrac-analysis: error: {exc}", file=sys.stderr)
+    print(f"mrac-analysis: error: {one_line(str(exc))}", file=sys.stderr)
     return code
+
+
+def one_line(message: str) -> str:
+    """``message`` as one printable line of at most :data:`MAX_MESSAGE_LENGTH` characters.
+
+    Messages quote what the user gave; a newline, an escape sequence or a megabyte of text in
+    a key or a file name must not split or flood the error line. Control characters are
+    written as Python escapes (``\\n``, ``\\x00``).
+    """
+    line = "".join(char if char.isprintable() else repr(char)[1:-1] for char in message)
+    if len(line) > MAX_MESSAGE_LENGTH:
+        line = line[: MAX_MESSAGE_LENGTH - 3] + "..."
+    return line

@@ -21,7 +21,7 @@ import re
 import reprlib
 import unicodedata
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from types import MappingProxyType
 
 import sympy
@@ -58,6 +58,8 @@ MAX_NAME_LENGTH = 64
 """Longest accepted user-declared name."""
 _MAX_EXACT_BITS = 4096  # exact rationals this large are far outside float range anyway
 _QUOTE_LENGTH = 80
+# A float literal whose digits before the exponent are not all zero (1e-400, 0.5e-999, 1_0e-400).
+_NONZERO_MANTISSA = re.compile(r"[0-9_.]*[1-9]")
 
 
 def _float_sign(value: float) -> float:
@@ -203,7 +205,14 @@ def check_identifier(name: str, *, key: str) -> str:
     )
 
 
-def parse_expression(text: str, *, key: str, symbols: Mapping[str, sympy.Symbol]) -> sympy.Expr:
+def parse_expression(
+    text: str,
+    *,
+    key: str,
+    symbols: Mapping[str, sympy.Symbol],
+    allowed: Collection[str] | None = None,
+    rule: str = "",
+) -> sympy.Expr:
     """Parse a scenario expression into a sympy expression, without evaluating any text.
 
     Parameters
@@ -216,6 +225,13 @@ def parse_expression(text: str, *, key: str, symbols: Mapping[str, sympy.Symbol]
     symbols : Mapping[str, sympy.Symbol]
         The names the expression may use (states, input, parameters and, if the caller allows
         it, ``"t"``) and the symbols they stand for.
+    allowed : collection of str, optional
+        The names of ``symbols`` this expression may use (default: all of them). A name outside
+        it is an error wherever it appears, even where its term vanishes (``0*x1``,
+        ``1e-400*x1``, ``x1 - x1``): the check is on the text as written, before any folding.
+    rule : str
+        The sentence saying what ``allowed`` means, for that error (e.g. "the command may
+        depend on time 't' only").
 
     Returns
     -------
@@ -272,6 +288,12 @@ def parse_expression(text: str, *, key: str, symbols: Mapping[str, sympy.Symbol]
         ) from None
     builder.check_size(tree.body)
     expr = builder.build(tree.body)[0]
+    stray = sorted(builder.used - set(symbols if allowed is None else allowed))
+    if stray:
+        raise ScenarioError(
+            f"{key}: {rule or 'uses names it may not use'}, but {_quote(text)} uses "
+            f"{', '.join(stray)}"
+        )
     for atom in expr.atoms():
         if atom in (sympy.zoo, sympy.nan, sympy.oo, -sympy.oo, sympy.I):
             raise builder.fail(f"is undefined, infinite or complex (it simplifies to {atom})")
@@ -287,6 +309,7 @@ class _Builder:
         self.text = text
         self.key = key
         self.symbols = symbols
+        self.used: set[str] = set()
 
     def fail(self, problem: str) -> ScenarioError:
         names = ", ".join(self.symbols) if self.symbols else "(none declared)"
@@ -386,10 +409,16 @@ class _Builder:
             return sympy.Integer(value), float(value)
         if not math.isfinite(value):
             raise self.fail(f"has a float literal that overflows to infinity ({self.at(node)})")
+        if value == 0.0 and _NONZERO_MANTISSA.match(ast.get_source_segment(self.text, node) or ""):
+            raise self.fail(
+                f"has a float literal that underflows to zero ({self.at(node)}); the smallest "
+                "positive float is about 5e-324"
+            )
         return sympy.Float(value), value
 
     def name(self, node: ast.Name) -> _Built:
         if node.id in self.symbols:
+            self.used.add(node.id)
             return self.symbols[node.id], None
         if node.id in CONSTANTS:
             return CONSTANTS[node.id], float(CONSTANTS[node.id])

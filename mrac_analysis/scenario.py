@@ -12,6 +12,7 @@ import copy
 import dataclasses
 import difflib
 import math
+import os
 import tomllib
 from collections.abc import Mapping, Sequence
 from importlib import resources
@@ -28,7 +29,7 @@ from .io import read_bounded
 from .laws import LAWS, law_from_options
 from .reference import ReferenceModel, ideal_gains
 from .structure import analyse_structure
-from .validation import as_number, as_positive_definite, as_vector, describe
+from .validation import as_number, as_positive_definite, as_text, as_vector, describe, printable
 
 __all__ = [
     "BUILTIN_SCENARIOS",
@@ -53,6 +54,15 @@ second per MiB of dense arrays."""
 MAX_EXPANDED_TERMS = 256
 """Most terms a plant equation may multiply out to: the structure analysis expands and simplifies
 every equation, and ``(x1 + x2 + 1)**64`` (2145 terms) would keep it busy for many minutes."""
+
+MAX_NAME_LENGTH = 128
+"""Longest scenario ``name`` (a label for reports and tables), in characters."""
+
+MAX_TITLE_LENGTH = 300
+"""Longest scenario ``title`` (one line on the report's title page), in characters."""
+
+MAX_PATH_LABEL = 300
+"""Longest file name quoted in full in an error message (longer ones are shortened)."""
 
 _MAX_INT64 = 2**63 - 1  # record_every reaches the compiled kernel as an int64
 
@@ -93,7 +103,8 @@ def _unknown_key_error(table: str, key: Any, valid: Sequence[str]) -> ScenarioEr
     close = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.6)
     hint = f"; did you mean '{close[0]}'?" if close else ""
     return ScenarioError(
-        f"{_path(table, key)}: unknown key in {where}{hint} (valid keys: {', '.join(valid)})"
+        f"{_path(table, printable(key, limit=80))}: unknown key in {where}{hint} "
+        f"(valid keys: {', '.join(valid)})"
     )
 
 
@@ -145,14 +156,13 @@ def command_expression(value: Any, *, key: str, symbols: Mapping[str, sympy.Symb
     ``symbols`` are the names the scenario defines (so that a state in a command is reported as
     "depends on time only", not as an unknown name).
     """
-    expr = parse_expression(_expression_text(value, key=key), key=key, symbols=symbols)
-    stray = expr.free_symbols - {TIME}
-    if stray:
-        raise ScenarioError(
-            f"{key}: the command may depend on time 't' only, but uses "
-            f"{', '.join(sorted(map(str, stray)))}"
-        )
-    return expr
+    return parse_expression(
+        _expression_text(value, key=key),
+        key=key,
+        symbols=symbols,
+        allowed=(TIME.name,),
+        rule="the command may depend on time 't' only",
+    )
 
 
 def _string_list(value: Any, *, key: str) -> list[str]:
@@ -220,10 +230,10 @@ def _build(document: Mapping[str, Any]) -> Design:
         raise ScenarioError(f"scenario: expected a table of tables, got {describe(document)}")
     doc = dict(document)
     _check_keys("", doc)
-    name = _string(doc.get("name", "scenario"), key="name")
-    if not name.strip():
-        raise ScenarioError("name: must not be empty")
-    title = _string(doc.get("title", ""), key="title")
+    name = as_text(doc.get("name", "scenario"), key="name", max_length=MAX_NAME_LENGTH)
+    title = as_text(
+        doc.get("title", ""), key="title", max_length=MAX_TITLE_LENGTH, allow_empty=True
+    )
 
     plant_t = _table(doc, "plant", required=True)
     _check_keys("plant", plant_t)
@@ -278,12 +288,14 @@ def _build(document: Mapping[str, Any]) -> Design:
     equations = []
     for i, text in enumerate(equations_text):
         key = f"plant.equations[{i}]"
-        expr = parse_expression(text, key=key, symbols=all_symbols)
-        if TIME in expr.free_symbols:
-            raise ScenarioError(
-                f"{key}: time 't' may not appear in the plant equations; put "
-                "time-varying disturbances in [uncertainty] matched"
-            )
+        expr = parse_expression(
+            text,
+            key=key,
+            symbols=all_symbols,
+            allowed=tuple(plant_symbols),
+            rule="time 't' may not appear in the plant equations (put time-varying "
+            "disturbances in [uncertainty] matched)",
+        )
         _check_expansion(expr, text, key=key)
         equations.append(expr)
     x0 = as_vector(plant_t.get("initial_state", [0.0] * n), key="plant.initial_state", length=n)
@@ -308,7 +320,7 @@ def _build(document: Mapping[str, Any]) -> Design:
     gains = ideal_gains(plant.A, plant.b, reference)
 
     adapt_t = _table(doc, "adaptation", required=True)
-    law_name = _string(adapt_t.get("law", "gradient"), key="adaptation.law")
+    law_name = as_text(adapt_t.get("law", "gradient"), key="adaptation.law", max_length=64)
     law_keys = {k: v for k, v in adapt_t.items() if k not in _TABLES["adaptation"]}
     every_option = {opt for cls in LAWS.values() for opt in cls.options}
     for key in law_keys:
@@ -454,17 +466,16 @@ def _uncertainty(
     _check_keys("uncertainty", table)
     if not table:
         return Uncertainty()
-    allowed = set(states) | {TIME}
+    allowed = (*(s.name for s in states), TIME.name)
 
     def parse(text: Any, key: str) -> sympy.Expr:
-        expr = parse_expression(_expression_text(text, key=key), key=key, symbols=symbols)
-        stray = expr.free_symbols - allowed
-        if stray:
-            raise ScenarioError(
-                f"{key}: disturbances may use the states and t only, not "
-                f"{', '.join(sorted(map(str, stray)))}"
-            )
-        return expr
+        return parse_expression(
+            _expression_text(text, key=key),
+            key=key,
+            symbols=symbols,
+            allowed=allowed,
+            rule="disturbances may use the states and t only",
+        )
 
     matched = parse(table["matched"], "uncertainty.matched") if "matched" in table else sympy.S.Zero
     unmatched: tuple[sympy.Expr, ...] = ()
@@ -553,41 +564,65 @@ def _parse_toml(text: str, origin: str) -> dict[str, Any]:
         raise ScenarioError(f"{origin}: TOML nested too deeply") from None
 
 
+def _is_file_argument(source: str) -> bool:
+    """Whether a SCENARIO string names a file (see :func:`scenario_text` for the rule)."""
+    try:
+        if os.path.exists(source) and not os.path.isdir(source):
+            return True
+    except (OSError, ValueError):  # a name too long for the file system, or with a NUL
+        pass
+    if source in BUILTIN_SCENARIOS or "\n" in source:
+        return False
+    if source.strip().lower().endswith(".toml"):
+        return True
+    return "=" not in source and not source.lstrip().startswith("[")
+
+
 def scenario_text(source: str | Path | None = None) -> tuple[str, str]:
-    """The TOML text of a scenario and a label for messages: ``(text, origin)``."""
+    """The TOML text of a scenario and a label for messages: ``(text, origin)``.
+
+    A :class:`~pathlib.Path` is always a file. A string is, in this order: a file if it names an
+    existing file (``gamma=8.toml`` in the working directory is that file); a built-in scenario
+    if it is one of :data:`BUILTIN_SCENARIOS`; TOML text if it contains a newline; a file name if
+    it ends with ``.toml`` (a missing one is "no such scenario file", naming it); TOML text if it
+    contains ``=`` or starts with ``[``; otherwise a file name (a directory is "is a directory").
+    """
     if source is None:
         source = DEFAULT_SCENARIO
-    if isinstance(source, str) and source in BUILTIN_SCENARIOS:
-        return _read_builtin(source), f"<built-in scenario {source}>"
-    if isinstance(source, str) and ("\n" in source or "=" in source):
+    if isinstance(source, str) and not _is_file_argument(source):
+        if source in BUILTIN_SCENARIOS:
+            return _read_builtin(source), f"<built-in scenario {source}>"
         return source, "<scenario text>"
     path = Path(source)
+    label = printable(str(path), limit=MAX_PATH_LABEL)
+    if "\0" in str(path):
+        raise ScenarioError(f"{label}: a file name cannot contain a NUL character")
     try:
         # Bounded in size (a huge file or /dev/zero cannot exhaust memory) and, for a pipe or a
         # device, in time (a named pipe nobody writes to cannot hang the program).
         raw = read_bounded(path, MAX_SCENARIO_BYTES)
     except TimeoutError as exc:
         raise ScenarioError(
-            f"{path}: not a regular file, and it sent no complete scenario ({exc.strerror}); "
+            f"{label}: not a regular file, and it sent no complete scenario ({exc.strerror}); "
             "is anything writing to it?"
         ) from None
     except FileNotFoundError:
         raise ScenarioError(
-            f"{path}: no such scenario file (built-in scenarios: {', '.join(BUILTIN_SCENARIOS)})"
+            f"{label}: no such scenario file (built-in scenarios: {', '.join(BUILTIN_SCENARIOS)})"
         ) from None
     except IsADirectoryError:
-        raise ScenarioError(f"{path}: is a directory, not a scenario file") from None
+        raise ScenarioError(f"{label}: is a directory, not a scenario file") from None
     except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read scenario file: {exc.strerror}") from None
+        raise ScenarioError(f"{label}: cannot read scenario file: {exc.strerror}") from None
     if len(raw) > MAX_SCENARIO_BYTES:
         raise ScenarioError(
-            f"{path}: larger than {MAX_SCENARIO_BYTES:,} bytes, the limit for a scenario file "
+            f"{label}: larger than {MAX_SCENARIO_BYTES:,} bytes, the limit for a scenario file "
             "(scenarios are a few kB); is it the right file?"
         )
     try:
-        return raw.decode("utf-8"), str(path)
+        return raw.decode("utf-8"), label
     except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+        raise ScenarioError(f"{label}: not UTF-8 text (byte {exc.start})") from None
 
 
 def load_scenario(source: str | Path | Mapping[str, Any] | None = None) -> Design:

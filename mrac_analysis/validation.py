@@ -7,6 +7,7 @@ expected and what was received (harold's ``_assert_*`` style).
 from __future__ import annotations
 
 import math
+import unicodedata
 from typing import Any
 
 import numpy as np
@@ -18,9 +19,16 @@ __all__ = [
     "as_matrix",
     "as_number",
     "as_positive_definite",
+    "as_text",
     "as_vector",
     "describe",
+    "printable",
+    "unprintable_character",
 ]
+
+_UNPRINTABLE_CATEGORIES = frozenset({"Cc", "Cf", "Cs", "Zl", "Zp"})
+"""Control and format characters, surrogates, line and paragraph separators: characters that
+end a line, reorder or hide text, or cannot be encoded as UTF-8 (CSV, JSON, PDF)."""
 
 
 def describe(value: Any) -> str:
@@ -34,6 +42,54 @@ def describe(value: Any) -> str:
     if len(text) > 60:
         text = text[:57] + "..."
     return f"{text} ({type(value).__name__})"
+
+
+def unprintable_character(text: str) -> tuple[int, str] | None:
+    """``(position, description)`` of the first control or format character of ``text``, or None.
+
+    Positions count from 1; the description names the code point (``U+0000``) and its Unicode
+    name when it has one.
+    """
+    for position, char in enumerate(text, start=1):
+        if unicodedata.category(char) in _UNPRINTABLE_CATEGORIES:
+            name = unicodedata.name(char, "")
+            return position, f"U+{ord(char):04X}" + (f" ({name})" if name else "")
+    return None
+
+
+def printable(text: str, *, limit: int | None = None) -> str:
+    """``text`` for a one-line message: as it is when printable, else its ``repr`` (escapes).
+
+    ``limit`` shortens longer text to that many characters, ending in ``...``.
+    """
+    if unprintable_character(text) is not None:
+        text = repr(text)
+    if limit is not None and len(text) > limit:
+        text = text[: max(limit - 3, 0)] + "..."
+    return text
+
+
+def as_text(value: Any, *, key: str, max_length: int, allow_empty: bool = False) -> str:
+    """A label (a name, a title): a string of printable characters, at most ``max_length`` long.
+
+    Labels are shown in figures, written to CSV and JSON and printed, so control characters
+    (NUL, newlines, tabs, escape sequences), format characters (bidirectional overrides,
+    zero-width characters) and unpaired surrogates are refused, naming the first one.
+    """
+    if not isinstance(value, str):
+        raise ScenarioError(f"{key}: expected a string, got {describe(value)}")
+    if not allow_empty and not value.strip():
+        raise ScenarioError(f"{key}: must not be empty")
+    if len(value) > max_length:
+        raise ScenarioError(f"{key}: {len(value):,} characters, more than the {max_length} allowed")
+    found = unprintable_character(value)
+    if found is not None:
+        position, what = found
+        raise ScenarioError(
+            f"{key}: {printable(value, limit=60)} contains the control or format character "
+            f"{what} at position {position}; use printable characters only"
+        )
+    return value
 
 
 def _digits(value: int) -> int:

@@ -308,27 +308,21 @@ BAD_TABLES: list[tuple[Any, str]] = [
     ({"laws": []}, r"experiments\.variants\.laws: expected a non-empty list"),
     ({"laws": "gradient"}, r"experiments\.variants\.laws: expected a non-empty list"),
     ({"laws": ["sigma", "sigma"]}, r"experiments\.variants\.laws: lists a law twice"),
-]
-"""Refused when the comparison runs (the law options are checked by the comparison itself)."""
-
-BAD_TABLES_AT_LOAD: list[tuple[Any, str]] = [
+    ({"laws": [["gradient"]]}, r"experiments\.variants\.laws\[0\]: unknown adaptive law"),
+    ({"laws": [{"a": 1}]}, r"experiments\.variants\.laws\[0\]: unknown adaptive law"),
     ({"sigm": {"sigma": 0.1}}, r"experiments\.variants\.sigm: .*did you mean 'sigma'"),
     (["gradient"], r"experiments\.variants: expected a table"),
+    ({"scenario": "a\0b"}, r"experiments\.variants\.scenario: .*U\+0000"),
+    ({"scenario": ["robust-variants"]}, r"experiments\.variants\.scenario: expected a built-in"),
 ]
-"""Refused when the scenario loads, with the rest of the ``[experiments]`` table."""
+"""Refused when the scenario loads, with the rest of the ``[experiments]`` table, for every
+command (the docs promise it; this was once checked only when the comparison ran)."""
 
 
 @pytest.mark.parametrize(("table", "message"), BAD_TABLES)
-def test_bad_variants_table_names_the_key(lesson, table: Any, message: str) -> None:
-    document = copy.deepcopy(lesson.document)
-    document["experiments"] = {"variants": table}
-    design = ma.load_scenario(document)
-    with pytest.raises(ScenarioError, match=message):
-        variant_comparison(design)
-
-
-@pytest.mark.parametrize(("table", "message"), BAD_TABLES_AT_LOAD)
-def test_bad_variants_table_keys_are_refused_at_load(lesson, table: Any, message: str) -> None:
+def test_bad_variants_table_is_refused_at_load_naming_the_key(
+    lesson, table: Any, message: str
+) -> None:
     document = copy.deepcopy(lesson.document)
     document["experiments"] = {"variants": table}
     with pytest.raises(ScenarioError, match=message):

@@ -29,8 +29,11 @@ Unknown keys are errors with a did-you-mean; every error names the key, e.g.
 
 from __future__ import annotations
 
+import copy
+import difflib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -39,9 +42,9 @@ import sympy
 from .._typing import Float2D
 from ..design import TIME, Design
 from ..exceptions import ScenarioError
-from ..laws import LAWS
+from ..laws import LAWS, AdaptiveLaw
 from ..scenario import _unknown_key_error, command_expression
-from ..validation import as_number, as_positive_definite, describe
+from ..validation import as_number, as_positive_definite, as_text, describe
 
 __all__ = [
     "DEFAULT_COMMANDS",
@@ -52,6 +55,7 @@ __all__ = [
     "ExperimentsConfig",
     "experiments_config",
     "parse_experiments",
+    "parse_variants_table",
     "select_experiments",
     "validate_commands",
     "validate_gammas",
@@ -72,6 +76,16 @@ DEFAULT_GAMMAS: tuple[tuple[float, ...], ...] = ((2, 2), (8, 8), (30, 30))
 
 DEFAULT_COMMANDS: Mapping[str, str] = {"zero": "0"}
 """Commands compared with the design's own one by default: the zero command of problem 5."""
+
+MAX_PATH_LENGTH = 4096
+"""Longest ``[experiments.variants] scenario`` path accepted (Linux's PATH_MAX)."""
+
+MAX_COMMAND_NAME_LENGTH = 64
+"""Longest name of an ``[experiments.excitation] commands`` entry (a legend and table label)."""
+
+_TABLE_KEY = "experiments.variants"
+# The report's own key in [experiments.variants]: the scenario its variants page runs on.
+_REPORT_KEY = "scenario"
 
 _COMMAND_SYMBOLS: Mapping[str, sympy.Symbol] = {"t": TIME}
 
@@ -106,7 +120,7 @@ class ExperimentsConfig:
         a comparison (``laws`` or per-law options), else :data:`DEFAULT_VARIANTS_SCENARIO`.
     variants_options : dict
         The other keys of ``[experiments.variants]`` (the comparison's own settings, validated
-        by :func:`mrac_analysis.experiments.variants.variants_table` when it runs).
+        by :func:`parse_variants_table`).
     """
 
     run: tuple[str, ...] = EXPERIMENTS
@@ -120,6 +134,98 @@ class ExperimentsConfig:
     def runs(self, name: str) -> bool:
         """Whether experiment ``name`` is selected."""
         return name in self.run
+
+
+@dataclass(frozen=True)
+class VariantsTable:
+    """The validated ``[experiments.variants]`` table of a scenario.
+
+    Attributes
+    ----------
+    laws : tuple of str or None
+        The scenario's default comparison (``laws = [...]``), None when not given.
+    options : mapping
+        Per-law ``[adaptation]`` options by law name.
+    """
+
+    laws: tuple[str, ...] | None = None
+    options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+
+def _unknown_law(name: Any, key: str) -> ScenarioError:
+    hint = ""
+    if isinstance(name, str):
+        close = difflib.get_close_matches(name, list(LAWS), n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+    return ScenarioError(f"{key}: unknown adaptive law {name!r}{hint}; valid: {', '.join(LAWS)}")
+
+
+def _build_law(name: str, options: Mapping[str, Any], *, key: str) -> AdaptiveLaw:
+    """``LAWS[name]`` from ``options``; errors are re-keyed from ``adaptation.`` to ``key.``.
+
+    The laws name their options as ``[adaptation]`` keys; here the options come from somewhere else
+    (the variants table, a ``(name, options)`` pair), so the message names where they came from.
+    """
+    if name not in LAWS:
+        raise _unknown_law(name, key)
+    if not isinstance(options, Mapping):
+        raise ScenarioError(
+            f"{key}: the options of law '{name}' must be a table such as "
+            f"{{ sigma = 0.1 }}, got {describe(options)}"
+        )
+    try:
+        return LAWS[name].from_options(options, key=key)
+    except ScenarioError as exc:
+        raise ScenarioError(str(exc).replace("adaptation.", f"{key}.")) from None
+
+
+def parse_variants_table(raw: Any) -> VariantsTable:
+    """Validate a scenario's ``[experiments.variants]`` table (``None``: empty).
+
+    The schema is that of :mod:`mrac_analysis.experiments.variants`: ``laws``, one table of
+    ``[adaptation]`` options per registered law, and the report's ``scenario`` (checked by
+    :func:`parse_experiments`).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the key at fault: an unknown law (with a did-you-mean), a ``laws`` entry that is
+        not the name of a registered law, or an invalid option
+        (``experiments.variants.sigma.sigma``).
+    """
+    if raw is None:
+        return VariantsTable()
+    if not isinstance(raw, Mapping):
+        raise ScenarioError(f"{_TABLE_KEY}: expected a table, got {describe(raw)}")
+    laws: tuple[str, ...] | None = None
+    options: dict[str, Mapping[str, Any]] = {}
+    for key, value in raw.items():
+        if key == _REPORT_KEY:
+            continue
+        if key == "laws":
+            if not isinstance(value, list) or not value:
+                raise ScenarioError(
+                    f"{_TABLE_KEY}.laws: expected a non-empty list of law names, "
+                    f"got {describe(value)}"
+                )
+            for i, name in enumerate(value):
+                if not isinstance(name, str) or name not in LAWS:
+                    raise _unknown_law(name, f"{_TABLE_KEY}.laws[{i}]")
+            if len(set(value)) != len(value):
+                raise ScenarioError(f"{_TABLE_KEY}.laws: lists a law twice: {value}")
+            laws = tuple(value)
+        elif key in LAWS:
+            law_key = f"{_TABLE_KEY}.{key}"
+            _build_law(key, value, key=law_key)
+            options[key] = MappingProxyType(copy.deepcopy(dict(value)))
+        else:
+            close = difflib.get_close_matches(key, [*LAWS, "laws"], n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            raise ScenarioError(
+                f"{_TABLE_KEY}.{key}: neither 'laws' nor a registered adaptive law{hint} "
+                f"(valid keys: laws, {', '.join(LAWS)}, {_REPORT_KEY})"
+            )
+    return VariantsTable(laws=laws, options=MappingProxyType(options))
 
 
 def validate_gammas(gammas: Any, *, key: str, size: int) -> list[Float2D]:
@@ -160,6 +266,7 @@ def validate_commands(commands: Any, *, key: str) -> dict[str, str]:
     for name, value in commands.items():
         if not isinstance(name, str) or not name.strip():
             raise ScenarioError(f"{key}: command names must be non-empty strings, got {name!r}")
+        as_text(name, key=f"{key} name", max_length=MAX_COMMAND_NAME_LENGTH)
         if name == "nominal":
             raise ScenarioError(
                 f"{key}.nominal: 'nominal' is the design's own command, always included"
@@ -204,8 +311,6 @@ def select_experiments(names: Any, *, key: str) -> tuple[str, ...]:
 
 
 def _unknown_experiment(name: Any, key: str) -> ScenarioError:
-    import difflib
-
     close = difflib.get_close_matches(str(name), list(EXPERIMENTS), n=1, cutoff=0.6)
     hint = f"; did you mean '{close[0]}'?" if close else ""
     return ScenarioError(
@@ -268,12 +373,15 @@ def parse_experiments(
 
     variants = _table(top.get("variants", {}), f"{key}.variants")
     _check_table_keys(variants, f"{key}.variants", _KEYS["experiments.variants"] + _variants_keys())
+    parse_variants_table(variants)
     scenario = variants.get("scenario")
-    if scenario is not None and (not isinstance(scenario, str) or not scenario.strip()):
-        raise ScenarioError(
-            f"{key}.variants.scenario: expected a built-in scenario name or a TOML path, "
-            f"got {describe(scenario)}"
-        )
+    if scenario is not None:
+        if not isinstance(scenario, str):
+            raise ScenarioError(
+                f"{key}.variants.scenario: expected a built-in scenario name or a TOML path, "
+                f"got {describe(scenario)}"
+            )
+        as_text(scenario, key=f"{key}.variants.scenario", max_length=MAX_PATH_LENGTH)
     return ExperimentsConfig(
         run=run,
         gammas=gammas,

@@ -24,17 +24,16 @@ The ``[experiments.variants]`` table, all keys optional::
     dead-zone = { dead_zone = 0.4 }
 
 The report's ``scenario`` key (which scenario its variants page compares on) may sit in the same
-table and is ignored here. Every key is validated when the comparison runs; errors name it, e.g.
+table and is ignored here. Every key is validated when the scenario loads
+(:func:`~mrac_analysis.experiments.config.parse_variants_table`); errors name it, e.g.
 ``experiments.variants.sigma.sigma: must be >= 0 ...``.
 """
 
 from __future__ import annotations
 
 import copy
-import difflib
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
@@ -46,6 +45,7 @@ from ..laws import LAWS, AdaptiveLaw
 from ..scenario import design_from_document
 from ..simulation.precompile import precompile
 from ..validation import describe
+from .config import VariantsTable, _build_law, _unknown_law, parse_variants_table
 from .runs import METRIC_COLUMNS, run_design
 from .table import RunTable
 
@@ -113,93 +113,16 @@ _TABLE_KEY = "experiments.variants"
 _REPORT_KEY = "scenario"
 
 
-@dataclass(frozen=True)
-class VariantsTable:
-    """The validated ``[experiments.variants]`` table of a scenario.
-
-    Attributes
-    ----------
-    laws : tuple of str or None
-        The scenario's default comparison (``laws = [...]``), None when not given.
-    options : mapping
-        Per-law ``[adaptation]`` options by law name.
-    """
-
-    laws: tuple[str, ...] | None = None
-    options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
-
-
-def _unknown_law(name: Any, key: str) -> ScenarioError:
-    hint = ""
-    if isinstance(name, str):
-        close = difflib.get_close_matches(name, list(LAWS), n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else ""
-    return ScenarioError(f"{key}: unknown adaptive law {name!r}{hint}; valid: {', '.join(LAWS)}")
-
-
-def _build_law(name: str, options: Mapping[str, Any], *, key: str) -> AdaptiveLaw:
-    """``LAWS[name]`` from ``options``; errors are re-keyed from ``adaptation.`` to ``key.``.
-
-    The laws name their options as ``[adaptation]`` keys; here the options come from somewhere else
-    (the variants table, a ``(name, options)`` pair), so the message names where they came from.
-    """
-    if name not in LAWS:
-        raise _unknown_law(name, key)
-    if not isinstance(options, Mapping):
-        raise ScenarioError(
-            f"{key}: the options of law '{name}' must be a table such as "
-            f"{{ sigma = 0.1 }}, got {describe(options)}"
-        )
-    try:
-        return LAWS[name].from_options(options, key=key)
-    except ScenarioError as exc:
-        raise ScenarioError(str(exc).replace("adaptation.", f"{key}.")) from None
-
-
 def variants_table(design: Design) -> VariantsTable:
-    """Validate the scenario's ``[experiments.variants]`` table (empty when absent).
+    """The scenario's validated ``[experiments.variants]`` table (empty when absent).
 
-    Raises
-    ------
-    ScenarioError
-        Naming the key at fault: an unknown law (with a did-you-mean), a ``laws`` entry that is
-        not a registered law, or an invalid option (``experiments.variants.sigma.sigma``).
+    The table is validated when the scenario loads
+    (:func:`~mrac_analysis.experiments.config.parse_variants_table`); a Design built from a
+    document is validated again here.
     """
     experiments = design.document.get("experiments", {})
     raw = experiments.get("variants") if isinstance(experiments, Mapping) else None
-    if raw is None:
-        return VariantsTable()
-    if not isinstance(raw, Mapping):
-        raise ScenarioError(f"{_TABLE_KEY}: expected a table, got {describe(raw)}")
-    laws: tuple[str, ...] | None = None
-    options: dict[str, Mapping[str, Any]] = {}
-    for key, value in raw.items():
-        if key == _REPORT_KEY:
-            continue
-        if key == "laws":
-            if not isinstance(value, list) or not value:
-                raise ScenarioError(
-                    f"{_TABLE_KEY}.laws: expected a non-empty list of law names, "
-                    f"got {describe(value)}"
-                )
-            for i, name in enumerate(value):
-                if name not in LAWS:
-                    raise _unknown_law(name, f"{_TABLE_KEY}.laws[{i}]")
-            if len(set(value)) != len(value):
-                raise ScenarioError(f"{_TABLE_KEY}.laws: lists a law twice: {value}")
-            laws = tuple(value)
-        elif key in LAWS:
-            law_key = f"{_TABLE_KEY}.{key}"
-            _build_law(key, value, key=law_key)
-            options[key] = MappingProxyType(copy.deepcopy(dict(value)))
-        else:
-            close = difflib.get_close_matches(key, [*LAWS, "laws"], n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else ""
-            raise ScenarioError(
-                f"{_TABLE_KEY}.{key}: neither 'laws' nor a registered adaptive law{hint} "
-                f"(valid keys: laws, {', '.join(LAWS)}, {_REPORT_KEY})"
-            )
-    return VariantsTable(laws=laws, options=MappingProxyType(options))
+    return parse_variants_table(raw)
 
 
 def _default_options(design: Design, name: str, table: VariantsTable) -> dict[str, Any]:
