@@ -253,7 +253,9 @@ def _build(document: Mapping[str, Any]) -> Design:
             f"got {describe(params_raw)}"
         )
     param_values = {
-        check_identifier(k, key=f"plant.parameters.{k}"): as_number(v, key=f"plant.parameters.{k}")
+        check_identifier(k, key=f"plant.parameters.{printable(str(k), limit=80)}"): as_number(
+            v, key=f"plant.parameters.{k}"
+        )
         for k, v in params_raw.items()
     }
     declared = [
@@ -368,7 +370,7 @@ def _build(document: Mapping[str, Any]) -> Design:
     if "experiments" in doc:
         from .experiments.config import parse_experiments
 
-        parse_experiments(doc["experiments"], n_parameters=p)
+        parse_experiments(doc["experiments"], n_parameters=p, simulation=simulation)
 
     normalised = _normalised(doc, name=name, title=title, n=n, p=p)
     return Design(
@@ -594,7 +596,7 @@ def scenario_text(source: str | Path | None = None) -> tuple[str, str]:
             return _read_builtin(source), f"<built-in scenario {source}>"
         return source, "<scenario text>"
     path = Path(source)
-    label = printable(str(path), limit=MAX_PATH_LABEL)
+    label = printable(source if isinstance(source, str) else str(path), limit=MAX_PATH_LABEL)
     if "\0" in str(path):
         raise ScenarioError(f"{label}: a file name cannot contain a NUL character")
     try:

@@ -49,6 +49,7 @@ from .simulation.run import (
     kernel_source_for,
     run_batch,
 )
+from .validation import printable
 
 __all__ = [
     "Distribution",
@@ -69,6 +70,10 @@ _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 _INTEGER = re.compile(r"[+-]?\d+")
 _DISTRIBUTION = re.compile(r"\s*([a-z]+)\s*\((.*)\)\s*")
 _ADDRESS = re.compile(r"[a-z][a-z0-9+.-]*://\S+")
+MAX_VALUE_DEPTH = 8
+"""Deepest nesting of lists in a ``--grid`` value (a matrix needs two levels)."""
+MAX_INT_DIGITS = 30
+"""Most digits of an integer in a ``--grid`` value (Python refuses to convert > 4300)."""
 # Default Dask chunking: about this many tasks per worker thread, at most this many runs each.
 _TASKS_PER_THREAD = 4
 _MAX_CHUNK = 250
@@ -127,6 +132,15 @@ class Normal(Distribution):
 _DISTRIBUTIONS: dict[str, type[Distribution]] = {"uniform": Uniform, "normal": Normal}
 
 
+def _shorten(text: str, limit: int = 60) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _quote(text: str) -> str:
+    """``repr(text)`` for a message, shortened to about 60 characters."""
+    return _shorten(repr(text))
+
+
 def _split_top_level(text: str, where: str) -> list[str]:
     """Split on commas outside brackets, parentheses and quotes."""
     parts: list[str] = []
@@ -158,21 +172,37 @@ def parse_value(text: str, *, where: str = "value") -> Any:
     """One grid value: a number, ``true``/``false``, a ``[list, ...]``, or a string.
 
     Strings may be quoted (``"0.5*sin(t)"``); unquoted text that is not a number is a string
-    too (``gradient``). Nothing is evaluated.
+    too (``gradient``). Lists nest at most :data:`MAX_VALUE_DEPTH` deep. Nothing is evaluated.
     """
+    return _parse_value(text, where, depth=0)
+
+
+def _parse_value(text: str, where: str, *, depth: int) -> Any:
     token = text.strip()
     if not token:
         raise ScenarioError(f"{where}: empty value")
     if token.startswith("["):
+        if depth >= MAX_VALUE_DEPTH:
+            raise ScenarioError(
+                f"{where}: lists nest more than {MAX_VALUE_DEPTH} deep; scenario values are "
+                "numbers, lists of numbers or matrices such as [[8,0],[0,8]]"
+            )
         if not token.endswith("]"):
-            raise ScenarioError(f"{where}: list {token!r} does not end with ']'")
+            raise ScenarioError(f"{where}: list {_quote(token)} does not end with ']'")
         inner = token[1:-1].strip()
         if not inner:
             return []
-        return [parse_value(item, where=where) for item in _split_top_level(inner, where)]
+        return [
+            _parse_value(item, where, depth=depth + 1) for item in _split_top_level(inner, where)
+        ]
     if token in ("true", "false"):
         return token == "true"
     if _INTEGER.fullmatch(token):
+        if len(token.lstrip("+-")) > MAX_INT_DIGITS:
+            raise ScenarioError(
+                f"{where}: the integer {_quote(token)} has more than {MAX_INT_DIGITS} digits; "
+                "write large numbers as floats such as 1.5e20"
+            )
         return int(token)
     if _NUMBER.fullmatch(token):
         return float(token)
@@ -185,10 +215,11 @@ def _split_assignment(text: str, option: str) -> tuple[str, str]:
     key, equals, rest = text.partition("=")
     key = key.strip()
     if not equals or not rest.strip():
-        raise ScenarioError(f"{option} {text!r}: expected KEY=VALUES")
+        raise ScenarioError(f"{option} {_quote(text)}: expected KEY=VALUES")
     if not _KEY.fullmatch(key):
         raise ScenarioError(
-            f"{option} {text!r}: {key!r} is not a dotted scenario key such as adaptation.gamma"
+            f"{option} {_quote(text)}: {_quote(key)} is not a dotted scenario key such as "
+            "adaptation.gamma"
         )
     return key, rest
 
@@ -204,7 +235,7 @@ def parse_grid(text: str) -> tuple[str, list[Any]]:
 def _number(text: str, where: str) -> float:
     token = text.strip()
     if not _NUMBER.fullmatch(token):
-        raise ScenarioError(f"{where}: {token!r} is not a number")
+        raise ScenarioError(f"{where}: {_quote(token)} is not a number")
     return float(token)
 
 
@@ -213,7 +244,8 @@ def parse_distribution(text: str, *, where: str = "distribution") -> Distributio
     match = _DISTRIBUTION.fullmatch(text)
     if match is None or match.group(1) not in _DISTRIBUTIONS:
         raise ScenarioError(
-            f"{where}: {text.strip()!r} is not a distribution; use uniform(a,b) or normal(m,s)"
+            f"{where}: {_quote(text.strip())} is not a distribution; use uniform(a,b) or "
+            "normal(m,s)"
         )
     name, inner = match.groups()
     args = [_number(item, where) for item in _split_top_level(inner, where)]
@@ -308,7 +340,7 @@ def _plan(
 
 
 def _describe_labels(labels: Mapping[str, Any]) -> str:
-    return ", ".join(f"{k} = {v!r}" for k, v in labels.items())
+    return ", ".join(f"{printable(k, limit=80)} = {_shorten(repr(v))}" for k, v in labels.items())
 
 
 def _prepare(design: Design, labels: list[dict[str, Any]]) -> list[_Run]:
@@ -542,6 +574,12 @@ def sweep(
         raise ScenarioError(f"--jobs: expected a whole number >= 1, got {jobs!r}")
     if chunk_size is not None and chunk_size < 1:
         raise ScenarioError(f"--chunk-size: expected a whole number >= 1, got {chunk_size!r}")
+    if (
+        isinstance(timeout, bool)
+        or not isinstance(timeout, (int, float))
+        or not (math.isfinite(timeout) and timeout > 0)
+    ):
+        raise ScenarioError(f"--timeout: expected a finite number of seconds > 0, got {timeout!r}")
     if out is not None:
         _check_output(Path(out))
 

@@ -86,8 +86,8 @@ def as_text(value: Any, *, key: str, max_length: int, allow_empty: bool = False)
     if found is not None:
         position, what = found
         raise ScenarioError(
-            f"{key}: {printable(value, limit=60)} contains the control or format character "
-            f"{what} at position {position}; use printable characters only"
+            f"{key}: {printable(value, limit=60)} contains the unprintable character {what} at "
+            f"position {position}; control, format and line-separator characters are not allowed"
         )
     return value
 

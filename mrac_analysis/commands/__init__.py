@@ -8,13 +8,65 @@ Each defines ``add_parser(subparsers)`` registering its arguments and a handler
 from __future__ import annotations
 
 import argparse
+import math
+import re
+from collections.abc import Callable
 from pathlib import Path
 
 from ..exceptions import ScenarioError
 
+_FLOAT = re.compile(r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\s*")
+
 SCENARIO_HELP = (
-    "scenario: a TOML file or a built-in name (default: the lesson scenario 'lesson-18-2')"
+    "scenario: a TOML file or a built-in name (default: the lesson scenario 'lesson-18-2'); "
+    "an existing file always wins, a missing *.toml name is 'no such scenario file'"
 )
+
+
+def _range_text(low: float, high: float | None, *, low_open: bool) -> str:
+    def show(value: float) -> str:
+        return f"{value:,}" if isinstance(value, int) else f"{value:g}"
+
+    if high is None:
+        return f"{'>' if low_open else '>='} {show(low)}"
+    return f"in {'(' if low_open else '['}{show(low)}, {show(high)}]"
+
+
+def number_argument(
+    *, low: float, high: float | None = None, low_open: bool = True
+) -> Callable[[str], float]:
+    """An argparse ``type``: a finite decimal number in ``(low, high]`` (``[low, high]`` when
+    ``low_open`` is False). ``nan``, ``inf`` and hex floats are refused."""
+    valid = f"a finite number {_range_text(low, high, low_open=low_open)}"
+
+    def parse(text: str) -> float:
+        value = float(text) if _FLOAT.fullmatch(text) else math.nan
+        too_low = value <= low if low_open else value < low
+        if not math.isfinite(value) or too_low or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"expected {valid}, got {text!r}")
+        return value
+
+    return parse
+
+
+def whole_argument(*, low: int, high: int | None = None) -> Callable[[str], int]:
+    """An argparse ``type``: a whole number in ``[low, high]``, written ``1000`` or ``1e3``."""
+    valid = f"a whole number {_range_text(low, high, low_open=False)}"
+
+    def parse(text: str) -> int:
+        value: int | None = None
+        token = text.strip()
+        if re.fullmatch(r"[+-]?\d{1,30}", token):
+            value = int(token)
+        elif _FLOAT.fullmatch(token):
+            number = float(token)
+            if math.isfinite(number) and number.is_integer() and abs(number) <= 1e30:
+                value = int(number)
+        if value is None or value < low or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"expected {valid}, got {text!r}")
+        return value
+
+    return parse
 
 
 def add_scenario_argument(parser: argparse.ArgumentParser) -> None:

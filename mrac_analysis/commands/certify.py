@@ -8,7 +8,7 @@ import sys
 from typing import TYPE_CHECKING
 
 from ..exceptions import NonFiniteSimulationError
-from . import add_scenario_argument
+from . import add_scenario_argument, number_argument
 
 if TYPE_CHECKING:
     from ..design import Design
@@ -30,10 +30,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--pe-window",
-        type=float,
+        type=number_argument(low=0.0),
         default=None,
         metavar="T",
-        help="PE window length in seconds (default: scanned automatically)",
+        help="PE window length in seconds, between one recorded step and the scenario's "
+        "t_final (default: scanned automatically)",
     )
     p.add_argument(
         "--require-pe",
@@ -45,9 +46,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..certificates import certify
+    from ..experiments.config import validate_pe_window
     from ..scenario import load_scenario
 
     design = load_scenario(args.scenario)
+    validate_pe_window(args.pe_window, key="--pe-window", simulation=design.simulation)
     try:
         result = certify(design, solver=args.solver, pe_window=args.pe_window)
     except NonFiniteSimulationError as error:

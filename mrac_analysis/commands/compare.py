@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from . import number_argument
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -14,7 +16,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("a", type=Path, help="first CSV file")
     p.add_argument("b", type=Path, help="second CSV file")
-    p.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance (default 1e-9)")
+    p.add_argument(
+        "--atol",
+        type=number_argument(low=0.0, low_open=False),
+        default=1e-9,
+        help="absolute tolerance, a finite number >= 0 (default 1e-9)",
+    )
     p.set_defaults(handler=run)
 
 

@@ -7,7 +7,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from . import add_scenario_argument, check_output_file
+from . import add_scenario_argument, check_output_file, number_argument, whole_argument
+
+MAX_RUNS = 1_000_000
+"""Most random draws per grid point from the command line (``--runs``): every draw is planned,
+with its kernel inputs, before the first run, so 10^9 draws would need about 8 GB for the
+draws alone."""
+
+MAX_TIMEOUT_S = 86_400.0
+"""Longest wait for a Dask scheduler (``--timeout``): one day."""
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -38,14 +46,24 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     p.add_argument(
         "--runs",
-        type=int,
+        type=whole_argument(low=1, high=MAX_RUNS),
         default=None,
         metavar="N",
-        help="random draws per grid point (default 100 with --vary)",
+        help=f"random draws per grid point, 1 to {MAX_RUNS:,} (default 100 with --vary)",
     )
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     p.add_argument(
-        "--jobs", type=int, default=None, metavar="J", help="local threads (default: all cores)"
+        "--seed",
+        type=whole_argument(low=0),
+        default=0,
+        metavar="S",
+        help="random seed, a whole number >= 0 (default 0)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=whole_argument(low=1),
+        default=None,
+        metavar="J",
+        help="local threads (default: all cores)",
     )
     p.add_argument(
         "--scheduler",
@@ -56,17 +74,17 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     p.add_argument(
         "--chunk-size",
-        type=int,
+        type=whole_argument(low=1),
         default=None,
         metavar="C",
         help="runs per task (default: a few tasks per worker thread); results do not depend on it",
     )
     p.add_argument(
         "--timeout",
-        type=float,
+        type=number_argument(low=0.0, high=MAX_TIMEOUT_S),
         default=5.0,
         metavar="SECONDS",
-        help="how long to wait for the scheduler (default 5)",
+        help="seconds to wait for the scheduler, > 0 and at most a day (default 5)",
     )
     p.add_argument(
         "--out", type=Path, default=None, help="CSV file to write (atomically); default stdout"

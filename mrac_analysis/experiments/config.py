@@ -40,7 +40,7 @@ import numpy as np
 import sympy
 
 from .._typing import Float2D
-from ..design import TIME, Design
+from ..design import TIME, Design, SimulationSettings
 from ..exceptions import ScenarioError
 from ..laws import LAWS, AdaptiveLaw
 from ..scenario import _unknown_key_error, command_expression
@@ -282,11 +282,33 @@ def validate_commands(commands: Any, *, key: str) -> dict[str, str]:
     return out
 
 
-def validate_pe_window(value: Any, *, key: str) -> float | None:
-    """``None`` (scan window lengths automatically) or a positive window length in seconds."""
+def validate_pe_window(
+    value: Any, *, key: str, simulation: SimulationSettings | None = None
+) -> float | None:
+    """``None`` (scan window lengths automatically) or a window length in seconds.
+
+    The length is a finite number > 0; given the ``simulation`` settings, it must also lie
+    between one recorded step (``dt * record_every``) and the horizon ``t_final``: a longer
+    window holds no complete window, a shorter one at most one sample.
+    """
     if value is None:
         return None
-    return as_number(value, key=key, positive=True)
+    window = as_number(value, key=key, positive=True)
+    if simulation is not None:
+        horizon = simulation.t_final
+        step = min(simulation.dt * simulation.record_every, horizon)
+        valid = f"give a window length in [{step:g}, {horizon:g}] s"
+        if window > horizon:
+            raise ScenarioError(
+                f"{key}: {window:g} s is longer than the horizon simulation.t_final = "
+                f"{horizon:g} s; {valid}"
+            )
+        if window < step:
+            raise ScenarioError(
+                f"{key}: {window:g} s is shorter than one recorded step (simulation.dt * "
+                f"record_every = {step:g} s); {valid}"
+            )
+    return window
 
 
 def _table(value: Any, key: str) -> Mapping[str, Any]:
@@ -337,9 +359,15 @@ def _dts(value: Any, key: str) -> tuple[float, ...]:
 
 
 def parse_experiments(
-    table: Mapping[str, Any] | None, *, n_parameters: int, key: str = "experiments"
+    table: Mapping[str, Any] | None,
+    *,
+    n_parameters: int,
+    key: str = "experiments",
+    simulation: SimulationSettings | None = None,
 ) -> ExperimentsConfig:
     """Validate an ``[experiments]`` table (``None`` or empty: every experiment, defaults).
+
+    ``simulation``, when given, bounds ``excitation.pe_window`` (see :func:`validate_pe_window`).
 
     Raises
     ------
@@ -365,7 +393,9 @@ def parse_experiments(
     commands = dict(DEFAULT_COMMANDS)
     if "commands" in excitation:
         commands = validate_commands(excitation["commands"], key=f"{key}.excitation.commands")
-    pe_window = validate_pe_window(excitation.get("pe_window"), key=f"{key}.excitation.pe_window")
+    pe_window = validate_pe_window(
+        excitation.get("pe_window"), key=f"{key}.excitation.pe_window", simulation=simulation
+    )
 
     sample = _table(top.get("sample_period", {}), f"{key}.sample_period")
     _check_table_keys(sample, f"{key}.sample_period", _KEYS["experiments.sample_period"])
@@ -402,5 +432,7 @@ def _check_table_keys(table: Mapping[str, Any], key: str, valid: Sequence[str]) 
 def experiments_config(design: Design) -> ExperimentsConfig:
     """The validated ``[experiments]`` table of ``design``'s scenario document."""
     return parse_experiments(
-        design.document.get("experiments"), n_parameters=design.plant.n_parameters
+        design.document.get("experiments"),
+        n_parameters=design.plant.n_parameters,
+        simulation=design.simulation,
     )

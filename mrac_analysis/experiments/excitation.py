@@ -98,7 +98,7 @@ def excitation_study(
         For an invalid command (naming ``commands.<name>``) or window.
     """
     extra = validate_commands(DEFAULT_COMMANDS if commands is None else commands, key="commands")
-    window = validate_pe_window(pe_window, key="pe_window")
+    window = validate_pe_window(pe_window, key="pe_window", simulation=design.simulation)
     runs: dict[str, tuple[str, Design]] = {"nominal": (_command_text(design), design)}
     for name, text in extra.items():
         try:

@@ -63,6 +63,8 @@ PAGE_TITLES: Mapping[str, str] = {
 """Section title of each page (the PDF's outline and text layer carry these)."""
 
 FONT = 9.0
+SUBTITLE_LENGTH = 170
+"""Most characters of a page's subtitle line (about the page width at its font size)."""
 SMALL = 8.0
 COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf")
 TIME_LABEL = "t (s)"
@@ -73,18 +75,34 @@ GOOD = "#dff0d8"
 # --------------------------------------------------------------------------- helpers
 
 
+def plain_text(text: object) -> str:
+    """``text`` as typed, for any figure text: never read as mathtext.
+
+    Scenario names, titles, command names and run labels are plain text; matplotlib parses a
+    string with an even number of unescaped ``$`` as mathtext, where ``\\frac{1}{`` fails to
+    parse and deeply nested braces exhaust the recursion limit. With every ``$`` escaped no
+    mathtext parsing happens (backslashes, ``^``, ``_`` and braces then show as typed), and
+    matplotlib shows ``\\$`` as ``$``. The title page's equations, printed by
+    :func:`~mrac_analysis.expressions.to_mathtext` from the symbolic model, are the only text
+    drawn as mathtext.
+    """
+    return str(text).replace("$", r"\$")
+
+
 def _page(key: str, subtitle: str = "") -> Figure:
     fig = Figure(figsize=PAGE_SIZE)
     fig.text(0.04, 0.955, PAGE_TITLES[key], fontsize=15, weight="bold", va="baseline")
     if subtitle:
-        fig.text(0.04, 0.925, subtitle, fontsize=FONT + 1, va="baseline", color="0.25")
+        if len(subtitle) > SUBTITLE_LENGTH:  # one line; the PDF's metadata keeps the whole title
+            subtitle = subtitle[: SUBTITLE_LENGTH - 1] + "…"
+        fig.text(0.04, 0.925, plain_text(subtitle), fontsize=FONT + 1, va="baseline", color="0.25")
     return fig
 
 
 def _axes(
     ax: Axes, title: str, ylabel: str, *, xlabel: str = TIME_LABEL, log: bool = False
 ) -> Axes:
-    ax.set_title(title, fontsize=FONT + 1, loc="left")
+    ax.set_title(plain_text(title), fontsize=FONT + 1, loc="left")
     ax.set_xlabel(xlabel, fontsize=FONT)
     ax.set_ylabel(ylabel, fontsize=FONT)
     ax.tick_params(labelsize=SMALL)
@@ -189,8 +207,8 @@ def _table(
     ax = fig.add_axes((left, bottom, width, top - bottom))
     ax.axis("off")
     table = ax.table(
-        cellText=[list(row) for row in cells],
-        colLabels=list(header),
+        cellText=[[plain_text(c) for c in row] for row in cells],
+        colLabels=[plain_text(h) for h in header],
         colWidths=list(col_widths),
         loc="upper center",
         cellLoc="left",
@@ -988,7 +1006,7 @@ def zero_command_page(table: RunTable, *, zero: str = "zero") -> Figure:
                 _positive(trajectory.tracking_error_norm),
                 color=color,
                 lw=1.1,
-                label=f"r = {row.get('command', run)} ({run})",
+                label=plain_text(f"r = {row.get('command', run)} ({run})"),
             )
             ax_th.plot(
                 trajectory.t, _positive(trajectory.parameter_error_norm), color=color, lw=1.3
@@ -1054,7 +1072,7 @@ def zero_command_page(table: RunTable, *, zero: str = "zero") -> Figure:
         )
     else:
         text = _status_note(table.rows) or f"No run named {zero!r} in the excitation study."
-    fig.text(0.07, 0.115, _wrap(text, 160), fontsize=FONT, va="top", linespacing=1.35)
+    fig.text(0.07, 0.115, _wrap(plain_text(text), 160), fontsize=FONT, va="top", linespacing=1.35)
     return fig
 
 
@@ -1221,7 +1239,7 @@ def variants_page(table: RunTable, *, scenario: str = "") -> Figure:
         line_height=0.032,
     )
     sentence = " ".join(s for s in (_variants_sentence(rows), _status_note(rows)) if s)
-    fig.text(0.04, bottom - 0.015, _wrap(sentence, 170), fontsize=FONT, va="top")
+    fig.text(0.04, bottom - 0.015, _wrap(plain_text(sentence), 170), fontsize=FONT, va="top")
     grid = fig.add_gridspec(1, 2, left=0.07, right=0.97, top=bottom - 0.10, bottom=0.16, wspace=0.2)
     ax_th = fig.add_subplot(grid[0])
     ax_e = fig.add_subplot(grid[1])
@@ -1237,7 +1255,7 @@ def variants_page(table: RunTable, *, scenario: str = "") -> Figure:
             np.linalg.norm(trajectory.theta_hat, axis=1),
             color=color,
             lw=1.2,
-            label=label,
+            label=plain_text(label),
         )
         ax_e.plot(
             trajectory.t, _positive(trajectory.tracking_error_norm), color=color, lw=0.7, alpha=0.85
@@ -1279,5 +1297,7 @@ def unavailable_page(key: str, reason: str) -> Figure:
     """A page that says clearly why its content is missing."""
     fig = _page(key)
     fig.text(0.07, 0.80, "not available", fontsize=14, color=FAILED, weight="bold", va="top")
-    fig.text(0.07, 0.74, _wrap(f"not available: {reason}", 120), fontsize=FONT + 1, va="top")
+    fig.text(
+        0.07, 0.74, _wrap(plain_text(f"not available: {reason}"), 120), fontsize=FONT + 1, va="top"
+    )
     return fig

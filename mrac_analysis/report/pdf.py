@@ -18,6 +18,8 @@ import matplotlib
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
+from .figures import plain_text
+
 __all__ = ["PDF_RC", "pdf_metadata", "write_pdf"]
 
 PDF_RC: Mapping[str, Any] = {
@@ -86,7 +88,7 @@ def write_pdf(
             figure.text(
                 0.5,
                 0.012,
-                f"{footer}  ·  page {number}" if footer else f"page {number}",
+                plain_text(f"{footer}  ·  page {number}" if footer else f"page {number}"),
                 ha="center",
                 va="bottom",
                 fontsize=8,

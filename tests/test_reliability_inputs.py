@@ -1,0 +1,592 @@
+"""Bad input, round two (issue 11): exit 2 with one line naming what is at fault, never
+"internal error" and never a silent misreading.
+
+The reproducers of ``../shared/reliability/`` are rebuilt here from the lesson document (the
+test suite does not depend on files outside the repository); around each, probes of the same
+class: every label with control characters, mathtext specials, huge lengths and non-string
+types; every scalar with nested TOML types; every numeric command-line flag with nan, inf,
+negatives, zero, huge and non-numeric values; the SCENARIO argument's file-or-text rule.
+The scenario-file helpers come from ``test_hostile.py`` (issue 7's hostile files).
+"""
+
+from __future__ import annotations
+
+import copy
+import datetime
+import io
+import os
+import re
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pypdf
+import pytest
+from scenario_docs import FULL_DOC, LESSON_DOC, LESSON_TEXT
+from test_hostile import assert_refused, hang_guard, to_toml, with_key
+
+import mrac_analysis as ma
+from mrac_analysis.cli import MAX_MESSAGE_LENGTH, main, one_line
+from mrac_analysis.exceptions import ScenarioError
+from mrac_analysis.experiments.config import validate_pe_window
+from mrac_analysis.scenario import MAX_NAME_LENGTH, MAX_TITLE_LENGTH, scenario_text
+from mrac_analysis.sweep import MAX_VALUE_DEPTH, parse_grid, parse_value, sweep
+from mrac_analysis.validation import as_text, printable
+
+# --- the command line, in-process ---------------------------------------------------------------
+
+
+@pytest.fixture
+def write(tmp_path: Path) -> Callable[[dict[str, Any]], Path]:
+    """Write a document as a scenario file (test_hostile's TOML writer); returns its path."""
+
+    def writer(document: dict[str, Any]) -> Path:
+        path = tmp_path / "hostile.toml"
+        path.write_text(to_toml(document), encoding="utf-8")
+        return path
+
+    return writer
+
+
+def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """``mrac-analysis ARGS`` in-process: (exit code, stdout, stderr); argparse's exit too."""
+    with hang_guard(60.0):
+        try:
+            code = main(args)
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 1
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_exit_2_one_line(
+    args: list[str], capsys: pytest.CaptureFixture[str], *fragments: str
+) -> str:
+    code, out, err = run_cli(args, capsys)
+    assert code == 2, (out, err)
+    assert "Traceback" not in err and "internal error" not in err, err
+    assert len(err.splitlines()) == 1, err
+    assert len(err) < MAX_MESSAGE_LENGTH + 200, len(err)
+    for fragment in fragments:
+        assert fragment in err, err
+    return err
+
+
+# --- labels: name, title, law names, command names, the variants scenario ----------------------
+
+UNPRINTABLE = [
+    pytest.param("\x00", "U+0000", id="NUL"),
+    pytest.param("\n", "U+000A", id="newline"),
+    pytest.param("\r", "U+000D", id="carriage-return"),
+    pytest.param("\t", "U+0009", id="tab"),
+    pytest.param("\x1b[31m", "U+001B", id="ANSI-escape"),
+    pytest.param("\x7f", "U+007F", id="DEL"),
+    pytest.param("\x85", "U+0085", id="NEL"),
+    pytest.param("\u2028", "U+2028", id="line-separator"),
+    pytest.param("\u202e", "U+202E", id="RTL-override"),
+    pytest.param("\u200b", "U+200B", id="zero-width-space"),
+    pytest.param("\ufeff", "U+FEFF", id="BOM"),
+]
+"""Characters that split a line, hide or reorder text, or break a CSV row."""
+
+LABEL_KEYS = [
+    "name",
+    "title",
+    "adaptation.law",
+    "experiments.variants.scenario",
+    "experiments.variants.laws[0]",
+]
+"""Every free-text string of a scenario that is not an identifier or an expression."""
+
+
+def _with_label(key: str, value: Any) -> dict[str, Any]:
+    doc = copy.deepcopy(LESSON_DOC)
+    if key == "experiments.variants.laws[0]":
+        doc["experiments"] = {"variants": {"laws": [value]}}
+    elif key == "experiments.excitation.commands":
+        doc["experiments"] = {"excitation": {"commands": {value: "0"}}}
+    else:
+        doc = with_key(doc, key, value)
+    return doc
+
+
+@pytest.mark.parametrize("char, code_point", UNPRINTABLE)
+@pytest.mark.parametrize("key", [*LABEL_KEYS, "experiments.excitation.commands"])
+def test_unprintable_characters_in_labels_are_refused_at_load(write, key, char, code_point):
+    """A NUL in a name used to reach summary.csv, and one in the variants scenario crashed
+    the report with ValueError (variants_scenario_nul.toml, name_nul.toml)."""
+    path = write(_with_label(key, f"a{char}b"))
+    message = assert_refused(path, f"{path}: {key.split('[')[0]}")
+    if key not in ("adaptation.law", "experiments.variants.laws[0]"):
+        assert code_point in message  # law names are checked against the registry instead
+    assert "\n" not in message and "\x00" not in message
+
+
+def test_a_surrogate_from_python_is_refused_naming_the_key():
+    """TOML cannot hold an unpaired surrogate, a Python dict can; it cannot be written as
+    UTF-8 (summary.csv, certificates.json)."""
+    assert_refused(with_key(LESSON_DOC, "name", "a\ud800b"), "name: ", "U+D800")
+
+
+@pytest.mark.parametrize("key", ["name", "title"])
+def test_nul_in_a_name_or_title_exits_2_on_the_command_line(write, capsys, key):
+    path = write(with_key(LESSON_DOC, key, "a\0b"))
+    assert_exit_2_one_line(["simulate", str(path)], capsys, f"{path}: {key}: ", "U+0000")
+
+
+@pytest.mark.parametrize(
+    "key, length, limit",
+    [
+        ("name", MAX_NAME_LENGTH + 1, MAX_NAME_LENGTH),
+        ("title", MAX_TITLE_LENGTH + 1, MAX_TITLE_LENGTH),
+        ("name", 1_000_000, MAX_NAME_LENGTH),
+        ("adaptation.law", 10_000, 64),
+        ("experiments.variants.scenario", 5_000, 4096),
+    ],
+)
+def test_huge_labels_are_refused_with_a_short_message(key, length, limit):
+    message = assert_refused(_with_label(key, "x" * length), f"{key}: ", f"{limit}")
+    assert len(message) < 300
+
+
+def test_labels_at_their_limits_load():
+    doc = with_key(LESSON_DOC, "name", "n" * MAX_NAME_LENGTH)
+    design = ma.load_scenario(with_key(doc, "title", "t" * MAX_TITLE_LENGTH))
+    assert (len(design.name), len(design.title)) == (MAX_NAME_LENGTH, MAX_TITLE_LENGTH)
+
+
+NON_STRINGS = [
+    pytest.param(5, id="int"),
+    pytest.param(0.5, id="float"),
+    pytest.param(True, id="bool"),
+    pytest.param(["x"], id="list"),
+    pytest.param([["x"]], id="list-of-lists"),
+    pytest.param({"a": "x"}, id="table"),
+    pytest.param(datetime.date(1979, 5, 27), id="date"),
+]
+
+
+@pytest.mark.parametrize("value", NON_STRINGS)
+@pytest.mark.parametrize("key", LABEL_KEYS)
+def test_labels_of_other_types_are_refused_naming_the_key(write, key, value):
+    """``laws = [["gradient"]]`` was a TypeError (unhashable list), exit 1."""
+    assert_refused(write(_with_label(key, value)), key)
+
+
+def test_variants_laws_unhashable_reproducer_exits_2(write, capsys):
+    """variants_laws_unhashable.toml: `report FILE --experiments nominal variants` said
+    "internal error: TypeError: unhashable type: 'list'"."""
+    doc = copy.deepcopy(LESSON_DOC)
+    doc["experiments"] = {"variants": {"laws": [["gradient"]]}}
+    path = write(doc)
+    out = path.parent / "report"
+    args = ["report", str(path), "--out", str(out), "--experiments", "nominal", "variants"]
+    assert_exit_2_one_line(args, capsys, f"{path}: experiments.variants.laws[0]: unknown")
+    assert not out.exists()
+
+
+def test_experiments_variants_are_validated_for_every_command(write, capsys):
+    """experiments_variants_not_validated_on_load.toml: `simulate` ran, exit 0."""
+    doc = copy.deepcopy(LESSON_DOC)
+    doc["experiments"] = {"variants": {"laws": "gradient"}}
+    path = write(doc)
+    assert_exit_2_one_line(
+        ["simulate", str(path)], capsys, f"{path}: experiments.variants.laws: expected"
+    )
+
+
+def test_unknown_keys_with_control_characters_stay_on_one_line(write, capsys):
+    doc = copy.deepcopy(LESSON_DOC)
+    doc["na\nme\x1b[2J"] = "x"
+    path = write(doc)
+    err = assert_exit_2_one_line(["simulate", str(path)], capsys, "unknown key")
+    assert "\x1b" not in err
+
+
+def test_parameter_names_with_control_characters_stay_on_one_line(write):
+    doc = with_key(LESSON_DOC, "plant.parameters", {"the\nta1": 1.2, "theta2": -0.4})
+    message = assert_refused(write(doc), "plant.parameters.'the\\nta1'")
+    assert "\n" not in message
+
+
+# --- mathtext: titles and names are plain text in every figure ----------------------------------
+
+MATHTEXT = [
+    pytest.param("cost in $\\frac{1}{$", id="unclosed-frac"),
+    pytest.param("$" + "{" * 140 + "x" + "}" * 140 + "$", id="nested-braces"),
+    pytest.param("$x^2_{", id="unbalanced"),
+    pytest.param("$\\undefinedcommand$ and 100$", id="unknown-command"),
+    pytest.param("back\\slash $ at the end\\", id="backslashes"),
+    pytest.param("a\\$b$c$", id="escaped-dollar"),
+    pytest.param("%s %d {0} #", id="format-specials"),
+]
+
+
+def _render(figure: Any) -> str:
+    """Save ``figure`` as a PDF in memory and return its text layer."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="pdf")
+    buffer.seek(0)
+    return "".join(page.extract_text() or "" for page in pypdf.PdfReader(buffer).pages)
+
+
+def _squash(text: str) -> str:
+    return re.sub(r"\s+", "", text)
+
+
+@pytest.mark.parametrize("text", MATHTEXT)
+def test_figure_text_is_never_parsed_as_mathtext(text):
+    """plain_text escapes every '$': matplotlib shows the string as typed (the bad mathtext
+    of title_mathtext_crash.toml raised ParseSyntaxException, the nested braces of
+    title_mathtext_recursion.toml RecursionError, both as "internal error", exit 1)."""
+    from mrac_analysis.report import figures
+
+    page = figures.unavailable_page("variants", text)
+    assert _squash(text) in _squash(_render(page))
+    subtitle = text[: figures.SUBTITLE_LENGTH]
+    assert _squash(subtitle) in _squash(_render(figures._page("title", subtitle)))
+
+
+def test_plain_text_is_plain_for_matplotlib():
+    from matplotlib.text import Text
+
+    from mrac_analysis.report.figures import plain_text
+
+    for param in MATHTEXT:
+        text = param.values[0]
+        shown, is_math = Text(text=plain_text(text))._preprocess_math(plain_text(text))
+        assert (shown, is_math) == (text, False)
+
+
+@pytest.mark.slow
+def test_a_report_with_mathtext_specials_in_every_label(tmp_path, capsys):
+    """The reproducers' command, end to end: name, title and command name full of mathtext
+    specials; a short horizon keeps it quick."""
+    doc = with_key(LESSON_DOC, "name", "n$a^m_e{")
+    doc = with_key(doc, "title", "cost in $\\frac{1}{$ " + "{" * 50)
+    doc = with_key(doc, "simulation.t_final", 2.0)
+    doc["experiments"] = {
+        "excitation": {"commands": {"z$e^r_o": "0"}},
+        "variants": {"laws": ["gradient", "sigma"]},
+    }
+    path = tmp_path / "mathtext.toml"
+    path.write_text(to_toml(doc))
+    out = tmp_path / "report"
+    args = ["report", str(path), "--out", str(out), "--quiet"]
+    code, _, err = run_cli([*args, "--experiments", "nominal", "excitation", "variants"], capsys)
+    assert code == 0, err
+    text = _squash(
+        "".join(p.extract_text() or "" for p in pypdf.PdfReader(out / "report.pdf").pages)
+    )
+    for label in ("n$a^m_e{", "cost in $\\frac{1}{$", "z$e^r_o"):
+        assert _squash(label) in text, label
+
+
+# --- nested TOML types where scalars are expected, at every key ---------------------------------
+
+
+def _scalar_leaves(value: Any, path: str = "") -> Iterator[str]:
+    """Dotted paths of every scalar (number, string, bool) of a document."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            yield from _scalar_leaves(v, f"{path}.{k}" if path else k)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            yield from _scalar_leaves(v, f"{path}[{i}]")
+    else:
+        yield path
+
+
+EXPERIMENTS_DOC: dict[str, Any] = copy.deepcopy(FULL_DOC)
+EXPERIMENTS_DOC["experiments"] = {
+    "run": ["nominal", "excitation"],
+    "gain_sweep": {"gammas": [[2, 2], [8, 8]]},
+    "excitation": {"commands": {"zero": "0"}, "pe_window": 5.0},
+    "sample_period": {"dts": [1e-2, 1e-3]},
+    "variants": {
+        "scenario": "robust-variants",
+        "laws": ["gradient", "sigma"],
+        "sigma": {"sigma": 0.1},
+    },
+}
+ALL_SCALARS = list(_scalar_leaves(EXPERIMENTS_DOC))
+
+
+def test_the_probe_document_loads():
+    assert ma.load_scenario(EXPERIMENTS_DOC).name == "lesson-18-2"
+    assert len(ALL_SCALARS) > 40
+
+
+def _key_prefix(dotted: str) -> str:
+    """The part of a dotted path every message names (a list entry is named by its list)."""
+    return dotted.split("[")[0]
+
+
+@pytest.mark.parametrize("shape", ["list-of-lists", "table", "empty-list"])
+@pytest.mark.parametrize("dotted", ALL_SCALARS)
+def test_nested_types_in_place_of_every_scalar_are_refused(write, dotted, shape):
+    """Every scalar of a full scenario replaced by [[x]], {a = x} or []: a ScenarioError
+    naming the key (or, inside [experiments.excitation] commands, its table)."""
+    leaf: Any = {"list-of-lists": [[1.0]], "table": {"a": 1.0}, "empty-list": []}[shape]
+    path = write(with_key(EXPERIMENTS_DOC, dotted, leaf))
+    message = assert_refused(path)
+    prefix = _key_prefix(dotted)
+    table = prefix.rsplit(".", 1)[0]
+    assert prefix in message or table in message, message
+
+
+# --- commands and equations: the names used, not what is left after folding --------------------
+
+STATE_IN_COMMAND = [
+    pytest.param("0*x1", "x1", id="zero-times-state"),
+    pytest.param("0.0*x2 + sin(t)", "x2", id="float-zero"),
+    pytest.param("x1 - x1", "x1", id="cancels"),
+    pytest.param("(x1 - x1)*sin(t)", "x1", id="cancels-in-product"),
+    pytest.param("sin(t) + 0*u", "u", id="input"),
+    pytest.param("0*theta1 + 1", "theta1", id="parameter"),
+    pytest.param("sin(t) + 0*x1*sin(t)", "x1", id="zero-product"),
+]
+
+
+@pytest.mark.parametrize("expression, name", STATE_IN_COMMAND)
+def test_a_command_may_not_name_a_state_whatever_its_coefficient(write, expression, name):
+    """underflow_literal_in_command.toml: r = "1e-400*x1" was accepted (folded to 0)."""
+    path = write(with_key(LESSON_DOC, "command.r", expression))
+    assert_refused(path, "command.r: the command may depend on time 't' only", f"uses {name}")
+
+
+@pytest.mark.parametrize(
+    "literal", ["1e-400", "0.5e-330", "1_0e-400", "-1e-400", "9.9e-325"], ids=str
+)
+def test_float_literals_that_underflow_to_zero_are_refused(write, literal):
+    path = write(with_key(LESSON_DOC, "command.r", f"{literal} + sin(t)"))
+    assert_refused(path, "command.r: ", "underflows to zero")
+
+
+@pytest.mark.parametrize("literal", ["0e-400", "0.0", "5e-324", "2.2e-308"], ids=str)
+def test_zero_and_subnormal_literals_are_numbers(literal):
+    ma.load_scenario(with_key(LESSON_DOC, "command.r", f"{literal} + sin(t)"))
+
+
+def test_the_underflow_reproducer_exits_2(write, capsys):
+    path = write(with_key(LESSON_DOC, "command.r", "1e-400*x1"))
+    assert_exit_2_one_line(["simulate", str(path)], capsys, f"{path}: command.r: ")
+
+
+@pytest.mark.parametrize(
+    "dotted, expression, fragment",
+    [
+        ("plant.equations[1]", "theta1*sin(x1) + theta2*x1*x2 + u + 0*t", "uses t"),
+        ("plant.equations[0]", "x2 + t - t", "uses t"),
+        ("uncertainty.matched", "0*u + sin(t)", "uses u"),
+        ("uncertainty.unmatched[1]", "0*theta1", "uses theta1"),
+        ("experiments.excitation.commands.zero", "0*x1", "x1"),
+    ],
+)
+def test_every_expression_slot_checks_the_names_as_written(write, dotted, expression, fragment):
+    doc = copy.deepcopy(FULL_DOC)
+    doc["experiments"] = {"excitation": {"commands": {"zero": "0"}}}
+    assert_refused(write(with_key(doc, dotted, expression)), dotted, fragment)
+
+
+# --- the SCENARIO argument: an existing file is a file ------------------------------------------
+
+
+@pytest.fixture
+def in_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def test_an_existing_file_with_an_equals_sign_is_a_file(in_tmp, capsys):
+    """gamma=8.toml: `simulate gamma=8.toml` said "<scenario text>: not valid TOML"."""
+    (in_tmp / "gamma=8.toml").write_text(LESSON_TEXT.replace("dt = 0.001", "dt = 0.002"))
+    text, origin = scenario_text("gamma=8.toml")
+    assert origin == "gamma=8.toml" and "dt = 0.002" in text
+    code, out, err = run_cli(["simulate", "gamma=8.toml"], capsys)
+    assert code == 0, err
+    assert "Final tracking-error norm" in out
+
+
+@pytest.mark.parametrize(
+    "argument",
+    ["gamma=8.toml", "dir/gamma=8.toml", "x=1.TOML", "missing", "a b c", "./lesson-18-2"],
+)
+def test_a_missing_file_name_is_no_such_file(in_tmp, capsys, argument):
+    assert_exit_2_one_line(["simulate", argument], capsys, f"{argument}: no such scenario file")
+
+
+def test_an_existing_file_wins_over_a_built_in_name(in_tmp):
+    (in_tmp / "lesson-18-2").write_text(LESSON_TEXT.replace('name = "lesson-18-2"', 'name = "own"'))
+    assert ma.load_scenario("lesson-18-2").name == "own"
+
+
+def test_a_directory_does_not_shadow_a_built_in_name(in_tmp):
+    (in_tmp / "robust-variants").mkdir()
+    assert ma.load_scenario("robust-variants").name == "robust-variants"
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        'name = "x"',  # one line of TOML: read as text, then validated
+        "[plant]",
+        LESSON_TEXT,
+    ],
+    ids=["one-line", "table-header", "lesson"],
+)
+def test_toml_text_is_text(in_tmp, text):
+    assert scenario_text(text) == (text, "<scenario text>")
+
+
+@pytest.mark.parametrize(
+    "source",
+    ["a\0b", "a\0b.toml", Path("a\0b"), "lesson\0.toml"],
+    ids=["str", "toml", "path", "suffix"],
+)
+def test_a_nul_in_a_scenario_name_is_a_scenario_error(source):
+    """`load_scenario("a\\0b")` raised a bare ValueError ("embedded null byte")."""
+    with pytest.raises(ScenarioError, match="NUL"):
+        ma.load_scenario(source)
+
+
+def test_a_path_too_long_for_the_file_system(capsys):
+    name = "x" * 5000 + ".toml"
+    err = assert_exit_2_one_line(["simulate", name], capsys, "cannot read scenario file")
+    assert len(err) < 500
+
+
+# --- numeric command-line flags -----------------------------------------------------------------
+
+BAD_NUMBERS = ["nan", "inf", "-inf", "-1", "0", "1e400", "abc", "", "0x10", "1,5", "--1"]
+FLAGS = {
+    "--pe-window": ["certify", "--pe-window"],
+    "--atol": ["compare", "a.csv", "b.csv", "--atol"],
+    "--runs": ["sweep", "--vary", "plant.parameters.theta1=uniform(0,1)", "--runs"],
+    "--seed": ["sweep", "--grid", "adaptation.gamma=2", "--seed"],
+    "--jobs": ["sweep", "--grid", "adaptation.gamma=2", "--jobs"],
+    "--chunk-size": ["sweep", "--grid", "adaptation.gamma=2", "--chunk-size"],
+    "--timeout": ["sweep", "--grid", "adaptation.gamma=2", "--timeout"],
+}
+ACCEPTS_ZERO = {"--atol", "--seed"}
+
+
+def _flag_cases() -> Iterator[Any]:
+    for flag, args in FLAGS.items():
+        for value in BAD_NUMBERS:
+            if value == "0" and flag in ACCEPTS_ZERO:
+                continue
+            yield pytest.param(args, value, id=f"{flag}={value or 'empty'}")
+        for value in ("2.5", "1e9", "99999999999999999999999999999999"):
+            if flag in ("--runs", "--jobs", "--chunk-size", "--seed") and not (
+                flag != "--runs" and value == "1e9"
+            ):
+                yield pytest.param(args, value, id=f"{flag}={value[:12]}")
+    for value in ("1e9", "1e-9", "20.001"):  # longer than t_final, shorter than dt
+        yield pytest.param(FLAGS["--pe-window"], value, id=f"--pe-window={value}")
+    yield pytest.param(FLAGS["--timeout"], "1e9", id="--timeout=1e9")
+
+
+@pytest.mark.parametrize("args, value", list(_flag_cases()))
+def test_bad_flag_values_exit_2_naming_the_flag(capsys, args, value):
+    """`certify --pe-window nan|0|-1|1e9`, `sweep --runs 1e9`, `sweep --timeout -1` said
+    "internal error" (exit 1) or went on to allocate; each is refused before any work."""
+    assert_exit_2_one_line([*args, value], capsys, args[-1])
+
+
+@pytest.mark.parametrize(
+    "window, ok",
+    [(20.0, True), (0.001, True), (20.0000001, False), (0.00099, False), (5, True)],
+)
+def test_pe_window_bounds_are_one_recorded_step_and_the_horizon(window, ok):
+    simulation = ma.load_scenario().simulation
+    if ok:
+        assert validate_pe_window(window, key="--pe-window", simulation=simulation) == window
+    else:
+        with pytest.raises(ScenarioError, match=r"--pe-window: .*\[0.001, 20\] s"):
+            validate_pe_window(window, key="--pe-window", simulation=simulation)
+
+
+def test_pe_window_in_the_scenario_is_bounded_at_load(write):
+    doc = copy.deepcopy(LESSON_DOC)
+    doc["experiments"] = {"excitation": {"pe_window": 1e9}}
+    assert_refused(write(doc), "experiments.excitation.pe_window: ", "longer than the horizon")
+
+
+def test_the_sweep_api_refuses_a_bad_timeout():
+    design = ma.load_scenario()
+    for timeout in (-1.0, 0.0, float("nan"), float("inf"), "5"):
+        with pytest.raises(ScenarioError, match="--timeout"):
+            sweep(design, grid={"adaptation.gamma": [2]}, timeout=timeout)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("value, expected", [("1e3", 1000), ("+7", 7), (" 12 ", 12)])
+def test_whole_numbers_may_be_written_as_floats(value, expected):
+    from mrac_analysis.commands import whole_argument
+
+    assert whole_argument(low=1)(value) == expected
+
+
+# --- --grid values ----------------------------------------------------------------------------
+
+
+def test_a_5000_deep_grid_value_is_refused_quickly(capsys):
+    """The 5000-deep --grid value of the issue raised RecursionError, "internal error"."""
+    value = "[" * 5000 + "]" * 5000
+    assert_exit_2_one_line(
+        ["sweep", "--grid", f"adaptation.gamma={value}"], capsys, "--grid adaptation.gamma: "
+    )
+
+
+def test_grid_values_nest_up_to_the_limit():
+    deep = "[" * MAX_VALUE_DEPTH + "1" + "]" * MAX_VALUE_DEPTH
+    value = parse_value(deep)
+    for _ in range(MAX_VALUE_DEPTH):
+        assert isinstance(value, list) and len(value) == 1
+        value = value[0]
+    assert value == 1
+    with pytest.raises(ScenarioError, match=f"more than {MAX_VALUE_DEPTH} deep"):
+        parse_value("[" + deep + "]")
+    assert parse_grid("adaptation.gamma=[[8,0],[0,8]],[2,2]")[1] == [[[8, 0], [0, 8]], [2, 2]]
+
+
+@pytest.mark.parametrize(
+    "option, text, fragment",
+    [
+        ("--grid", "x" * 100_000 + "=1", "unknown key"),
+        ("--grid", "adaptation.gamma" + "[0]" * 3000 + "=1", "not a dotted scenario key"),
+        ("--vary", "plant.parameters.theta1=uniform(0," + "9" * 400 + ")", "finite"),
+        ("--vary", "plant.parameters.theta1=normal(1e999,1)", "finite"),
+        ("--vary", "plant.parameters.theta1=" + "(" * 5000, "not a distribution"),
+        ("--grid", "adaptation.gamma=" + "'" * 3, "unclosed quote"),
+        ("--grid", "name=a\0b", "U+0000"),
+        ("--grid", "adaptation.gamma=[[8,0],[0," + "9" * 5000 + "]]", "adaptation.gamma"),
+    ],
+    ids=["huge-key", "deep-index", "huge-number", "inf-mean", "deep-parens", "quote", "nul", "int"],
+)
+def test_hostile_sweep_options_exit_2(capsys, option, text, fragment):
+    err = assert_exit_2_one_line(["sweep", option, text], capsys, fragment)
+    assert len(err) < 700, err
+
+
+# --- messages -----------------------------------------------------------------------------------
+
+
+def test_one_line_escapes_and_shortens():
+    assert one_line("a\nb\x00c\x1b") == "a\\nb\\x00c\\x1b"
+    assert len(one_line("x" * 10**6)) == MAX_MESSAGE_LENGTH
+    assert printable("plain text") == "plain text"
+    assert printable("a\nb") == "'a\\nb'"
+
+
+def test_as_text_keeps_printable_unicode():
+    """Labels are not identifiers: accents, Greek, CJK and emoji are fine."""
+    for text in ("Réglage θ₁ — 試験 🚀", "a/b ../c", "  padded  "):
+        assert as_text(text, key="title", max_length=100) == text
+
+
+@pytest.mark.skipif(os.name != "posix", reason="file names with newlines are POSIX")
+def test_an_existing_file_named_with_a_newline_is_a_file(in_tmp):
+    name = "odd\nname.toml"
+    (in_tmp / name).write_text(LESSON_TEXT)
+    assert scenario_text(name)[1] == repr(name)
