@@ -29,7 +29,15 @@ from .io import read_bounded
 from .laws import LAWS, law_from_options
 from .reference import ReferenceModel, ideal_gains
 from .structure import analyse_structure
-from .validation import as_number, as_positive_definite, as_text, as_vector, describe, printable
+from .validation import (
+    as_number,
+    as_positive_definite,
+    as_text,
+    as_vector,
+    describe,
+    printable,
+    quote,
+)
 
 __all__ = [
     "BUILTIN_SCENARIOS",
@@ -523,7 +531,9 @@ def _actuator(table: dict[str, Any]) -> Actuator:
     )
     mode = _string(table.get("mode", "clip"), key="actuator.mode")
     if mode not in ("clip", "freeze", "hedge"):
-        raise ScenarioError(f"actuator.mode: must be 'clip', 'freeze' or 'hedge', got {mode!r}")
+        raise ScenarioError(
+            f"actuator.mode: must be 'clip', 'freeze' or 'hedge', got {quote(mode)}"
+        )
     if limit is None and "mode" in table:
         raise ScenarioError("actuator.mode: needs actuator.limit")
     return Actuator(limit=limit, mode=mode)  # type: ignore[arg-type]

@@ -23,6 +23,7 @@ __all__ = [
     "as_vector",
     "describe",
     "printable",
+    "quote",
     "unprintable_character",
 ]
 
@@ -31,17 +32,22 @@ _UNPRINTABLE_CATEGORIES = frozenset({"Cc", "Cf", "Cs", "Zl", "Zp"})
 end a line, reorder or hide text, or cannot be encoded as UTF-8 (CSV, JSON, PDF)."""
 
 
-def describe(value: Any) -> str:
-    """Short description of a received value for error messages."""
+def quote(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` for an error message, shortened to ``limit`` characters."""
     try:
         text = repr(value)
     except ValueError:  # an int beyond sys.get_int_max_str_digits()
         if not isinstance(value, int):
             raise
         text = f"<{_digits(value)}-digit integer>"
-    if len(text) > 60:
-        text = text[:57] + "..."
-    return f"{text} ({type(value).__name__})"
+    if len(text) > limit:
+        text = text[: limit - 3] + "..."
+    return text
+
+
+def describe(value: Any) -> str:
+    """Short description of a received value for error messages."""
+    return f"{quote(value)} ({type(value).__name__})"
 
 
 def unprintable_character(text: str) -> tuple[int, str] | None:

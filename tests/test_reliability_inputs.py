@@ -11,6 +11,7 @@ The scenario-file helpers come from ``test_hostile.py`` (issue 7's hostile files
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import datetime
 import io
@@ -22,6 +23,8 @@ from typing import Any
 
 import pypdf
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scenario_docs import FULL_DOC, LESSON_DOC, LESSON_TEXT
 from test_hostile import assert_refused, hang_guard, to_toml, with_key
 
@@ -30,8 +33,8 @@ from mrac_analysis.cli import MAX_MESSAGE_LENGTH, main, one_line
 from mrac_analysis.exceptions import ScenarioError
 from mrac_analysis.experiments.config import validate_pe_window
 from mrac_analysis.scenario import MAX_NAME_LENGTH, MAX_TITLE_LENGTH, scenario_text
-from mrac_analysis.sweep import MAX_VALUE_DEPTH, parse_grid, parse_value, sweep
-from mrac_analysis.validation import as_text, printable
+from mrac_analysis.sweep import MAX_VALUE_DEPTH, parse_grid, parse_value, parse_vary, sweep
+from mrac_analysis.validation import as_text, printable, unprintable_character
 
 # --- the command line, in-process ---------------------------------------------------------------
 
@@ -590,3 +593,153 @@ def test_an_existing_file_named_with_a_newline_is_a_file(in_tmp):
     name = "odd\nname.toml"
     (in_tmp / name).write_text(LESSON_TEXT)
     assert scenario_text(name)[1] == repr(name)
+
+
+# --- every string and every key of a full scenario, poisoned ------------------------------------
+
+
+def _at(document: Any, dotted: str) -> Any:
+    node = document
+    for part in re.findall(r"[^.\[\]]+|\[\d+\]", dotted):
+        node = node[int(part[1:-1])] if part.startswith("[") else node[part]
+    return node
+
+
+def _table_keys(document: dict[str, Any], prefix: str = "") -> Iterator[str]:
+    for key, value in document.items():
+        yield prefix + key
+        if isinstance(value, dict):
+            yield from _table_keys(value, f"{prefix}{key}.")
+
+
+POISONS = {
+    "NUL": "\x00",
+    "newline": "\n",
+    "escape": "\x1b[2J",
+    "RTL-override": "\u202e",
+    "line-separator": "\u2028",
+    "mathtext": "$\\frac{1}{$",
+    "100k": "x" * 100_000,
+}
+STRING_LEAVES = [p for p in ALL_SCALARS if isinstance(_at(EXPERIMENTS_DOC, p), str)]
+EXPRESSION_LEAVES = {p for p in STRING_LEAVES if p.startswith(("plant.eq", "command", "uncert"))}
+EXPRESSION_LEAVES.add("experiments.excitation.commands.zero")
+
+
+def _check_outcome(document: dict[str, Any]) -> Any:
+    """Load ``document``: a Design, or a ScenarioError whose message is printable text."""
+    with hang_guard():
+        try:
+            return ma.load_scenario(document)
+        except ScenarioError as exc:
+            message = str(exc)
+    found = unprintable_character(message)
+    assert found is None, (found, message[:200])
+    return None
+
+
+@pytest.mark.parametrize("end", ["prefix", "suffix"])
+@pytest.mark.parametrize("poison", POISONS)
+@pytest.mark.parametrize("dotted", STRING_LEAVES)
+def test_poisoned_string_values_load_as_printable_text_or_are_refused(dotted, poison, end):
+    value = _at(EXPERIMENTS_DOC, dotted)
+    text = POISONS[poison] + value if end == "prefix" else value + POISONS[poison]
+    design = _check_outcome(with_key(EXPERIMENTS_DOC, dotted, text))
+    if design is None:
+        return
+    # Accepted: a label with mathtext specials (plain text), or an expression with a line
+    # break (whitespace to the parser; TOML's multi-line strings give long expressions).
+    if dotted in EXPRESSION_LEAVES:
+        assert poison == "newline", (dotted, poison)
+    else:
+        assert poison == "mathtext" and dotted in ("name", "title", *LABEL_KEYS), dotted
+        assert unprintable_character(design.name + design.title) is None
+
+
+@pytest.mark.parametrize("poison", ["NUL", "newline", "escape", "RTL-override", "line-separator"])
+@pytest.mark.parametrize("dotted", list(_table_keys(EXPERIMENTS_DOC)))
+def test_poisoned_keys_are_refused_with_printable_messages(dotted, poison):
+    document = copy.deepcopy(EXPERIMENTS_DOC)
+    *path, leaf = dotted.split(".")
+    node = document
+    for part in path:
+        node = node[part]
+    node[leaf + POISONS[poison]] = node.pop(leaf)
+    assert _check_outcome(document) is None
+
+
+# --- properties: whatever the text, a value or a ScenarioError ----------------------------------
+
+PROPERTY = settings(max_examples=300, deadline=None)
+
+
+@PROPERTY
+@given(text=st.text())
+def test_plain_text_is_never_mathtext(text):
+    from matplotlib.text import Text
+
+    from mrac_analysis.report.figures import plain_text
+
+    escaped = plain_text(text)
+    assert Text(text=escaped)._preprocess_math(escaped) == (text, False)
+
+
+@PROPERTY
+@given(text=st.one_of(st.text(), st.from_regex(r"[+-]?[0-9.eE+-]{1,40}", fullmatch=True)))
+def test_flag_values_are_in_range_or_refused(text):
+    import argparse
+
+    from mrac_analysis.commands import number_argument, whole_argument
+
+    for parse, low, high in [
+        (number_argument(low=0.0), 0.0, None),
+        (number_argument(low=0.0, high=86_400.0), 0.0, 86_400.0),
+        (whole_argument(low=1, high=1_000_000), 1, 1_000_000),
+    ]:
+        try:
+            value = parse(text)
+        except argparse.ArgumentTypeError as exc:
+            assert unprintable_character(str(exc)[: len(str(exc)) - len(repr(text))]) is None
+            continue
+        assert value > low if isinstance(value, float) else value >= low
+        assert high is None or value <= high
+
+
+@PROPERTY
+@given(
+    text=st.one_of(
+        st.text(),
+        st.text(alphabet="[](),'\"0123456789.e-x ", max_size=200),
+        st.from_regex(r"[a-z.]{1,20}(\[\d{1,3}\])?=.{0,80}", fullmatch=True),
+    )
+)
+def test_sweep_option_text_gives_a_value_or_a_scenario_error(text):
+    for parse in (parse_value, parse_grid, parse_vary):
+        with contextlib.suppress(ScenarioError):
+            parse(text)
+
+
+@PROPERTY
+@given(text=st.text(max_size=300))
+def test_labels_are_printable_or_refused(text):
+    try:
+        assert as_text(text, key="title", max_length=200, allow_empty=True) == text
+    except ScenarioError as exc:
+        assert unprintable_character(str(exc)) is None
+        return
+    assert unprintable_character(text) is None
+
+
+@PROPERTY
+@given(text=st.one_of(st.text(max_size=200), st.from_regex(r"[\w=.\[\] /-]{0,40}", fullmatch=True)))
+def test_any_scenario_argument_is_text_a_file_or_a_scenario_error(tmp_path_factory, text):
+    directory = tmp_path_factory.mktemp("cwd")
+    cwd = os.getcwd()
+    os.chdir(directory)
+    try:
+        with hang_guard():
+            scenario_text(text)
+    except ScenarioError as exc:
+        assert unprintable_character(str(exc)) is None
+    finally:
+        os.chdir(cwd)

@@ -44,7 +44,7 @@ from ..design import TIME, Design, SimulationSettings
 from ..exceptions import ScenarioError
 from ..laws import LAWS, AdaptiveLaw
 from ..scenario import _unknown_key_error, command_expression
-from ..validation import as_number, as_positive_definite, as_text, describe
+from ..validation import as_number, as_positive_definite, as_text, describe, printable, quote
 
 __all__ = [
     "DEFAULT_COMMANDS",
@@ -157,7 +157,9 @@ def _unknown_law(name: Any, key: str) -> ScenarioError:
     if isinstance(name, str):
         close = difflib.get_close_matches(name, list(LAWS), n=1)
         hint = f" (did you mean '{close[0]}'?)" if close else ""
-    return ScenarioError(f"{key}: unknown adaptive law {name!r}{hint}; valid: {', '.join(LAWS)}")
+    return ScenarioError(
+        f"{key}: unknown adaptive law {quote(name)}{hint}; valid: {', '.join(LAWS)}"
+    )
 
 
 def _build_law(name: str, options: Mapping[str, Any], *, key: str) -> AdaptiveLaw:
@@ -219,11 +221,11 @@ def parse_variants_table(raw: Any) -> VariantsTable:
             _build_law(key, value, key=law_key)
             options[key] = MappingProxyType(copy.deepcopy(dict(value)))
         else:
-            close = difflib.get_close_matches(key, [*LAWS, "laws"], n=1)
+            close = difflib.get_close_matches(str(key), [*LAWS, "laws"], n=1)
             hint = f"; did you mean '{close[0]}'?" if close else ""
             raise ScenarioError(
-                f"{_TABLE_KEY}.{key}: neither 'laws' nor a registered adaptive law{hint} "
-                f"(valid keys: laws, {', '.join(LAWS)}, {_REPORT_KEY})"
+                f"{_TABLE_KEY}.{printable(str(key), limit=80)}: neither 'laws' nor a registered "
+                f"adaptive law{hint} (valid keys: laws, {', '.join(LAWS)}, {_REPORT_KEY})"
             )
     return VariantsTable(laws=laws, options=MappingProxyType(options))
 
@@ -265,7 +267,9 @@ def validate_commands(commands: Any, *, key: str) -> dict[str, str]:
     out: dict[str, str] = {}
     for name, value in commands.items():
         if not isinstance(name, str) or not name.strip():
-            raise ScenarioError(f"{key}: command names must be non-empty strings, got {name!r}")
+            raise ScenarioError(
+                f"{key}: command names must be non-empty strings, got {quote(name)}"
+            )
         as_text(name, key=f"{key} name", max_length=MAX_COMMAND_NAME_LENGTH)
         if name == "nominal":
             raise ScenarioError(
@@ -336,7 +340,7 @@ def _unknown_experiment(name: Any, key: str) -> ScenarioError:
     close = difflib.get_close_matches(str(name), list(EXPERIMENTS), n=1, cutoff=0.6)
     hint = f"; did you mean '{close[0]}'?" if close else ""
     return ScenarioError(
-        f"{key}: unknown experiment {name!r}{hint} (experiments: {', '.join(EXPERIMENTS)})"
+        f"{key}: unknown experiment {quote(name)}{hint} (experiments: {', '.join(EXPERIMENTS)})"
     )
 
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from .._typing import Float1D
 from ..exceptions import ScenarioError
+from ..validation import printable
 
 __all__ = ["AdaptiveLaw", "no_post_step", "require_nonnegative", "require_positive"]
 
@@ -102,7 +103,8 @@ class AdaptiveLaw(ABC):
         if unknown:
             accepted = ", ".join(cls.options) if cls.options else "none"
             raise ScenarioError(
-                f"{key}.{unknown[0]}: not an option of law '{cls.name}' (its options: {accepted})"
+                f"{key}.{printable(str(unknown[0]), limit=80)}: not an option of law "
+                f"'{cls.name}' (its options: {accepted})"
             )
         return cls(**dict(options))
 
