@@ -72,6 +72,10 @@ MAX_TITLE_LENGTH = 300
 MAX_PATH_LABEL = 300
 """Longest file name quoted in full in an error message (longer ones are shortened)."""
 
+MAX_SEED = 2**64 - 1
+"""Largest random seed (``uncertainty.noise.seed``, ``sweep --seed``): 64 bits, as many as the
+generator's state is seeded from in practice, and always printable in the scenario's JSON."""
+
 _MAX_INT64 = 2**63 - 1  # record_every reaches the compiled kernel as an int64
 
 _TABLES: dict[str, tuple[str, ...]] = {
@@ -514,9 +518,10 @@ def _uncertainty(
         if np.any(std < 0):
             raise ScenarioError("uncertainty.noise.std: standard deviations must be >= 0")
         seed = raw_noise.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
             raise ScenarioError(
-                f"uncertainty.noise.seed: expected a whole number >= 0, got {describe(seed)}"
+                "uncertainty.noise.seed: expected a whole number from 0 to 2**64 - 1, got "
+                f"{describe(seed)}"
             )
         noise = Noise(std=std, seed=seed)
     return Uncertainty(matched=matched, unmatched=unmatched, noise=noise)

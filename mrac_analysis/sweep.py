@@ -36,7 +36,7 @@ from .exceptions import ScenarioError
 from .experiments.runs import METRIC_COLUMNS
 from .experiments.table import RunTable
 from .laws import LAWS
-from .scenario import design_with
+from .scenario import MAX_SEED, design_with
 from .simulation.codegen import KernelSource, load_kernel
 from .simulation.run import (
     BatchInputs,
@@ -49,7 +49,7 @@ from .simulation.run import (
     kernel_source_for,
     run_batch,
 )
-from .validation import printable
+from .validation import printable, quote
 
 __all__ = [
     "Distribution",
@@ -563,8 +563,10 @@ def sweep(
         raise ScenarioError(f"--runs: expected a whole number >= 1, got {runs!r}")
     if runs > 1 and not vary_items:
         raise ScenarioError("--runs: repeats random draws; without --vary every run is the same")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ScenarioError(f"--seed: expected a whole number >= 0, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ScenarioError(
+            f"--seed: expected a whole number from 0 to 2**64 - 1, got {quote(seed)}"
+        )
     if scheduler is not None and not _ADDRESS.fullmatch(scheduler):
         raise ScenarioError(
             f"--scheduler: {scheduler!r} is not a scheduler address such as tcp://host:8786"

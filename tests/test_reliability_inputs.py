@@ -743,3 +743,71 @@ def test_any_scenario_argument_is_text_a_file_or_a_scenario_error(tmp_path_facto
         assert unprintable_character(str(exc)) is None
     finally:
         os.chdir(cwd)
+
+
+# --- variants --laws ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "entry, fragment",
+    [
+        ("gradient:a=" + "[" * 5000 + "]" * 5000, "nested less deeply"),
+        ("sigma:sigma=" + "9" * 5000, "KEY=VALUE"),
+        ('sigma:sigma="' + "x" * 100_000 + '"', "expects a number"),
+        ("sigma:sigma=1\n[x]", "on one line"),
+        ("sigma:sigma=[[1]]", "expects a number"),
+        ("sigma:sigma={a = 1}", "expects a number"),
+        ("sigma:sigma=nan", "must be finite"),
+        ("sigma:sigma=-1", "must be >= 0"),
+        ("sig\x00ma", "unknown adaptive law"),
+        ("", "unknown adaptive law"),
+    ],
+    ids=[
+        "5000-deep",
+        "5000-digits",
+        "100k-string",
+        "newline",
+        "nested",
+        "table",
+        "nan",
+        "negative",
+        "nul",
+        "empty",
+    ],
+)
+def test_hostile_laws_exit_2_with_a_short_line(capsys, entry, fragment):
+    """A 5000-deep option value was a RecursionError from tomllib, "internal error"."""
+    err = assert_exit_2_one_line(["variants", "--laws", entry], capsys, "--laws ", fragment)
+    assert len(err) < 700, err
+
+
+# --- integers past Python's digit limit, at every number ----------------------------------------
+
+NUMERIC_LEAVES = [
+    p
+    for p in ALL_SCALARS
+    if isinstance(_at(EXPERIMENTS_DOC, p), int | float)
+    and not isinstance(_at(EXPERIMENTS_DOC, p), bool)
+]
+LAW_DOCS = {
+    "sigma": {"law": "sigma", "sigma": 0.1},
+    "e-mod": {"law": "e-mod", "mu": 0.5},
+    "dead-zone": {"law": "dead-zone", "dead_zone": 0.05},
+    "projection": {"law": "projection", "bound": 3.0},
+}
+
+
+@pytest.mark.parametrize("sign", [1, -1], ids=["positive", "negative"])
+@pytest.mark.parametrize(
+    "dotted", NUMERIC_LEAVES + [f"adaptation.{k}" for k in ("sigma", "mu", "dead_zone", "bound")]
+)
+def test_integers_past_the_digit_limit_are_refused_naming_the_key(dotted, sign):
+    """repr() of a 5000-digit integer raises ValueError: a law option quoting it in its message
+    was "internal error" (exit 1); Python documents may hold such integers, TOML text too."""
+    document = copy.deepcopy(EXPERIMENTS_DOC)
+    table, _, leaf = dotted.partition(".")
+    if table == "adaptation" and leaf in ("sigma", "mu", "dead_zone", "bound"):
+        law = next(name for name, opts in LAW_DOCS.items() if leaf in opts)
+        document["adaptation"] = {**document["adaptation"], **LAW_DOCS[law]}
+    message = assert_refused(with_key(document, dotted, sign * 10**5000))
+    assert _key_prefix(dotted) in message, message

@@ -53,10 +53,10 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     p.add_argument(
         "--seed",
-        type=whole_argument(low=0),
+        type=whole_argument(low=0, high=2**64 - 1),
         default=0,
         metavar="S",
-        help="random seed, a whole number >= 0 (default 0)",
+        help="random seed, a whole number from 0 to 2**64 - 1 (default 0)",
     )
     p.add_argument(
         "--jobs",

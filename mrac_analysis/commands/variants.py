@@ -36,19 +36,31 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.set_defaults(handler=run)
 
 
+def _entry(text: str) -> str:
+    """A ``--laws`` entry as typed, for messages: escaped when unprintable, shortened."""
+    from ..validation import printable
+
+    return printable(text, limit=80)
+
+
 def parse_law(text: str) -> str | tuple[str, dict[str, Any]]:
     """``NAME`` or ``NAME:KEY=VALUE,...`` (TOML values) as a law spec."""
     name, colon, options = text.partition(":")
     name = name.strip()
     if not colon:
         return name
+    valid = (
+        "options must be KEY=VALUE pairs separated by commas, with TOML values (numbers, "
+        'true/false, [lists], "strings")'
+    )
+    if "\n" in options or "\r" in options:
+        raise ScenarioError(f"--laws {_entry(text)}: {valid} on one line")
     try:
         parsed = tomllib.loads(f"options = {{{options}}}")["options"]
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(
-            f"--laws {text}: options must be KEY=VALUE pairs separated by commas, with TOML "
-            f'values (numbers, true/false, [lists], "strings"): {exc}'
-        ) from None
+    except ValueError as exc:  # TOMLDecodeError, or an integer past Python's digit limit
+        raise ScenarioError(f"--laws {_entry(text)}: {valid}: {str(exc)[:200]}") from None
+    except RecursionError:
+        raise ScenarioError(f"--laws {_entry(text)}: {valid}, nested less deeply") from None
     return name, parsed
 
 
@@ -63,7 +75,7 @@ def _check_laws(design: Any, texts: list[str]) -> list[str | tuple[str, dict[str
             resolve_laws(design, [spec])
         except ScenarioError as exc:
             message = str(exc).removeprefix("laws[0]: ").replace("laws[0].", "")
-            raise ScenarioError(f"--laws {text}: {message}") from None
+            raise ScenarioError(f"--laws {_entry(text)}: {message}") from None
         laws.append(spec)
     return laws
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from .._typing import Float1D
 from ..exceptions import ScenarioError
-from ..validation import printable
+from ..validation import describe, printable, quote
 
 __all__ = ["AdaptiveLaw", "no_post_step", "require_nonnegative", "require_positive"]
 
@@ -39,15 +39,16 @@ def no_post_step(theta_hat: Float1D, params: Float1D) -> None:
 def _number(name: str, value: Any, law: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ScenarioError(
-            f"adaptation.{name}: law '{law}' expects a number, got {value!r} "
-            f"({type(value).__name__})"
+            f"adaptation.{name}: law '{law}' expects a number, got {describe(value)}"
         )
     try:
         out = float(value)
     except OverflowError:
         out = math.inf
     if not math.isfinite(out):
-        raise ScenarioError(f"adaptation.{name}: must be finite for law '{law}', got {value!r}")
+        raise ScenarioError(
+            f"adaptation.{name}: must be finite for law '{law}', got {quote(value)}"
+        )
     return out
 
 
@@ -55,7 +56,7 @@ def require_nonnegative(name: str, value: Any, law: str) -> float:
     """Validate a finite number ``>= 0``; the error names ``adaptation.<name>``."""
     out = _number(name, value, law)
     if out < 0:
-        raise ScenarioError(f"adaptation.{name}: must be >= 0 for law '{law}', got {value!r}")
+        raise ScenarioError(f"adaptation.{name}: must be >= 0 for law '{law}', got {quote(value)}")
     return out
 
 
@@ -63,7 +64,7 @@ def require_positive(name: str, value: Any, law: str) -> float:
     """Validate a finite number ``> 0``; the error names ``adaptation.<name>``."""
     out = _number(name, value, law)
     if out <= 0:
-        raise ScenarioError(f"adaptation.{name}: must be > 0 for law '{law}', got {value!r}")
+        raise ScenarioError(f"adaptation.{name}: must be > 0 for law '{law}', got {quote(value)}")
     return out
 
 

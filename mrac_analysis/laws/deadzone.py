@@ -16,6 +16,7 @@ import numpy as np
 
 from .._typing import Float1D, Float2D
 from ..exceptions import ScenarioError
+from ..validation import describe
 from .base import AdaptiveLaw, require_nonnegative
 
 __all__ = ["DeadZone", "deadzone_update"]
@@ -91,8 +92,7 @@ class DeadZone(AdaptiveLaw):
         self._given: dict[str, Any] = {"dead_zone": self.dead_zone}
         if smooth is not None and not isinstance(smooth, bool):
             raise ScenarioError(
-                f"adaptation.smooth: law 'dead-zone' expects true or false, got {smooth!r} "
-                f"({type(smooth).__name__})"
+                f"adaptation.smooth: law 'dead-zone' expects true or false, got {describe(smooth)}"
             )
         self.smooth = bool(smooth)
         if smooth is not None:

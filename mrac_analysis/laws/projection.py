@@ -30,6 +30,7 @@ import numpy as np
 
 from .._typing import ArrayLike, Float1D, Float2D
 from ..exceptions import ScenarioError
+from ..validation import describe
 from .base import AdaptiveLaw, require_positive
 
 __all__ = ["Projection", "projection_post_step", "projection_update"]
@@ -134,8 +135,7 @@ def projection_post_step(theta_hat: Float1D, params: Float1D) -> None:
 def _finite_vector(name: str, value: Any) -> tuple[float, ...]:
     if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
         raise ScenarioError(
-            f"adaptation.{name}: law 'projection' expects a list of numbers, got {value!r} "
-            f"({type(value).__name__})"
+            f"adaptation.{name}: law 'projection' expects a list of numbers, got {describe(value)}"
         )
     items = list(value)
     if not items:
@@ -146,8 +146,7 @@ def _finite_vector(name: str, value: Any) -> tuple[float, ...]:
             item, (int, float, np.integer, np.floating)
         ):
             raise ScenarioError(
-                f"adaptation.{name}[{k}]: law 'projection' expects a number, got {item!r} "
-                f"({type(item).__name__})"
+                f"adaptation.{name}[{k}]: law 'projection' expects a number, got {describe(item)}"
             )
         if not math.isfinite(float(item)):
             raise ScenarioError(

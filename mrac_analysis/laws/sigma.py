@@ -16,6 +16,7 @@ import numpy as np
 
 from .._typing import Float1D, Float2D
 from ..exceptions import ScenarioError
+from ..validation import describe
 from .base import AdaptiveLaw, require_nonnegative, require_positive
 
 __all__ = ["SigmaModification", "sigma_update"]
@@ -89,8 +90,8 @@ class SigmaModification(AdaptiveLaw):
         self._given: dict[str, Any] = {"sigma": self.sigma}
         if switching is not None and not isinstance(switching, bool):
             raise ScenarioError(
-                f"adaptation.switching: law 'sigma' expects true or false, got {switching!r} "
-                f"({type(switching).__name__})"
+                f"adaptation.switching: law 'sigma' expects true or false, got "
+                f"{describe(switching)}"
             )
         self.switching = bool(switching)
         if switching is not None:
