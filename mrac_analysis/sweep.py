@@ -69,7 +69,7 @@ _KEY = re.compile(r"[A-Za-z_][\w-]*(\.[A-Za-z_][\w-]*)*(\[\d+\])?")
 _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 _INTEGER = re.compile(r"[+-]?\d+")
 _DISTRIBUTION = re.compile(r"\s*([a-z]+)\s*\((.*)\)\s*")
-_ADDRESS = re.compile(r"[a-z][a-z0-9+.-]*://\S+")
+_ADDRESS = re.compile(r"[a-z][a-z0-9+.-]*://[!-~]+")  # printable ASCII, no spaces
 MAX_VALUE_DEPTH = 8
 """Deepest nesting of lists in a ``--grid`` value (a matrix needs two levels)."""
 MAX_INT_DIGITS = 30
@@ -569,7 +569,7 @@ def sweep(
         )
     if scheduler is not None and not _ADDRESS.fullmatch(scheduler):
         raise ScenarioError(
-            f"--scheduler: {scheduler!r} is not a scheduler address such as tcp://host:8786"
+            f"--scheduler: {quote(scheduler)} is not a scheduler address such as tcp://host:8786"
         )
     threads = jobs if jobs is not None else (os.cpu_count() or 1)
     if threads < 1:

@@ -811,3 +811,29 @@ def test_integers_past_the_digit_limit_are_refused_naming_the_key(dotted, sign):
         document["adaptation"] = {**document["adaptation"], **LAW_DOCS[law]}
     message = assert_refused(with_key(document, dotted, sign * 10**5000))
     assert _key_prefix(dotted) in message, message
+
+
+# --- path arguments -----------------------------------------------------------------------------
+
+PATH_ARGUMENTS = [
+    ["simulate", "--out"],
+    ["report", "--experiments", "nominal", "--out"],
+    ["variants", "--laws", "gradient", "--out"],
+    ["sweep", "--grid", "adaptation.gamma=2", "--out"],
+    ["compare", "b.csv"],
+]
+
+
+@pytest.mark.parametrize("value", ["a\0b.csv", "", "\0"], ids=["NUL", "empty", "only-NUL"])
+@pytest.mark.parametrize("args", PATH_ARGUMENTS, ids=lambda a: a[0])
+def test_path_arguments_with_nul_or_empty_exit_2(in_tmp, capsys, args, value):
+    """`--out 'a\\0b'` was "internal error: ValueError: embedded null byte" for every command."""
+    assert_exit_2_one_line([*args, value], capsys, "file name")
+    assert list(in_tmp.iterdir()) == []
+
+
+@pytest.mark.parametrize("address", ["tcp://\0", "tcp://host:1\n", "tcp://h ost:1", "tcp://\x1b"])
+def test_scheduler_addresses_are_printable(capsys, address):
+    assert_exit_2_one_line(
+        ["sweep", "--grid", "adaptation.gamma=2", "--scheduler", address], capsys, "--scheduler"
+    )

@@ -74,6 +74,16 @@ def add_scenario_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", nargs="?", default=None, help=SCENARIO_HELP)
 
 
+def path_argument(text: str) -> Path:
+    """An argparse ``type`` for a file or directory name: not empty, no NUL character (the
+    operating system cannot name such a file)."""
+    if not text:
+        raise argparse.ArgumentTypeError("expected a file name, got an empty string")
+    if "\0" in text:
+        raise argparse.ArgumentTypeError(f"{text!r}: a file name cannot contain a NUL character")
+    return Path(text)
+
+
 def check_output_file(path: Path) -> None:
     """Fail early, as bad input, when ``path`` cannot be an output file."""
     parent = path.parent if str(path.parent) else Path(".")

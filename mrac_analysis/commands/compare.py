@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from . import number_argument
+from . import number_argument, path_argument
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -14,8 +13,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="per-column max |difference| of two runs in the CSV schema",
         description="Exit 1 when any column differs by more than --atol.",
     )
-    p.add_argument("a", type=Path, help="first CSV file")
-    p.add_argument("b", type=Path, help="second CSV file")
+    p.add_argument("a", type=path_argument, help="first CSV file")
+    p.add_argument("b", type=path_argument, help="second CSV file")
     p.add_argument(
         "--atol",
         type=number_argument(low=0.0, low_open=False),

@@ -9,7 +9,7 @@ import threading
 from pathlib import Path
 from types import FrameType
 
-from . import add_scenario_argument
+from . import add_scenario_argument, path_argument
 
 EXIT_TERMINATED = 128 + signal.SIGTERM
 
@@ -27,7 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_scenario_argument(p)
     p.add_argument(
         "--out",
-        type=Path,
+        type=path_argument,
         default=None,
         metavar="DIR",
         help="output directory (default: reports/<scenario name>/)",

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from . import add_scenario_argument, check_output_file
+from . import add_scenario_argument, check_output_file, path_argument
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -16,7 +15,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "the final tracking-error norm and parameter estimates.",
     )
     add_scenario_argument(p)
-    p.add_argument("--out", type=Path, default=None, help="CSV file to write (atomically)")
+    p.add_argument("--out", type=path_argument, default=None, help="CSV file to write (atomically)")
     p.set_defaults(handler=run)
 
 

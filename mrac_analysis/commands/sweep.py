@@ -4,10 +4,15 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
-from . import add_scenario_argument, check_output_file, number_argument, whole_argument
+from . import (
+    add_scenario_argument,
+    check_output_file,
+    number_argument,
+    path_argument,
+    whole_argument,
+)
 
 MAX_RUNS = 1_000_000
 """Most random draws per grid point from the command line (``--runs``): every draw is planned,
@@ -87,7 +92,10 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="seconds to wait for the scheduler, > 0 and at most a day (default 5)",
     )
     p.add_argument(
-        "--out", type=Path, default=None, help="CSV file to write (atomically); default stdout"
+        "--out",
+        type=path_argument,
+        default=None,
+        help="CSV file to write (atomically); default stdout",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=run)

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import tomllib
-from pathlib import Path
 from typing import Any
 
 from ..exceptions import ScenarioError
-from . import add_scenario_argument, check_output_file
+from . import add_scenario_argument, check_output_file, path_argument
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -32,7 +31,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="laws to compare, NAME or NAME:KEY=VALUE,... (default: the scenario's "
         "[experiments.variants] laws, else gradient projection sigma e-mod dead-zone)",
     )
-    p.add_argument("--out", type=Path, default=None, help="CSV file to write (atomically)")
+    p.add_argument("--out", type=path_argument, default=None, help="CSV file to write (atomically)")
     p.set_defaults(handler=run)
 
 
