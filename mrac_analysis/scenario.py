@@ -761,9 +761,15 @@ def design_with(design: Design, changes: Mapping[str, Any]) -> Design:
     """
     document = copy.deepcopy(design.document)
     for dotted, value in changes.items():
+        if not isinstance(dotted, str):
+            raise ScenarioError(
+                f"{describe(dotted)}: not a dotted scenario key such as adaptation.gamma"
+            )
         parts = dotted.split(".")
         if not all(parts):
-            raise ScenarioError(f"{dotted}: not a dotted scenario key such as adaptation.gamma")
+            raise ScenarioError(
+                f"{printable(dotted, limit=80)}: not a dotted scenario key such as adaptation.gamma"
+            )
         node: dict[str, Any] = document
         for depth, part in enumerate(parts[:-1]):
             table = ".".join(parts[:depth])
@@ -775,7 +781,8 @@ def design_with(design: Design, changes: Mapping[str, Any]) -> Design:
             child = node[part]
             if not isinstance(child, dict):
                 raise ScenarioError(
-                    f"{'.'.join(parts[: depth + 1])}: is a value, not a table; cannot set {dotted}"
+                    f"{printable('.'.join(parts[: depth + 1]), limit=80)}: is a value, not a "
+                    f"table; cannot set {printable(dotted, limit=80)}"
                 )
             node = child
         leaf = parts[-1]

@@ -837,3 +837,15 @@ def test_scheduler_addresses_are_printable(capsys, address):
     assert_exit_2_one_line(
         ["sweep", "--grid", "adaptation.gamma=2", "--scheduler", address], capsys, "--scheduler"
     )
+
+
+@pytest.mark.parametrize(
+    "key",
+    [5, None, "", "a..b", "name.x", "x" * 100_000, "adaptation.ga\nmma", "plant.parameters.\0"],
+    ids=["int", "none", "empty", "empty-part", "into-a-value", "huge", "newline", "nul"],
+)
+def test_design_with_refuses_bad_keys_with_printable_short_messages(key):
+    with pytest.raises(ScenarioError) as info:
+        ma.scenario.design_with(ma.load_scenario(), {key: 1})
+    message = str(info.value)
+    assert unprintable_character(message) is None and len(message) < 400, message
