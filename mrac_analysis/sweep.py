@@ -132,15 +132,6 @@ class Normal(Distribution):
 _DISTRIBUTIONS: dict[str, type[Distribution]] = {"uniform": Uniform, "normal": Normal}
 
 
-def _shorten(text: str, limit: int = 60) -> str:
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def _quote(text: str) -> str:
-    """``repr(text)`` for a message, shortened to about 60 characters."""
-    return _shorten(repr(text))
-
-
 def _split_top_level(text: str, where: str) -> list[str]:
     """Split on commas outside brackets, parentheses and quotes."""
     parts: list[str] = []
@@ -188,7 +179,7 @@ def _parse_value(text: str, where: str, *, depth: int) -> Any:
                 "numbers, lists of numbers or matrices such as [[8,0],[0,8]]"
             )
         if not token.endswith("]"):
-            raise ScenarioError(f"{where}: list {_quote(token)} does not end with ']'")
+            raise ScenarioError(f"{where}: list {quote(token)} does not end with ']'")
         inner = token[1:-1].strip()
         if not inner:
             return []
@@ -200,7 +191,7 @@ def _parse_value(text: str, where: str, *, depth: int) -> Any:
     if _INTEGER.fullmatch(token):
         if len(token.lstrip("+-")) > MAX_INT_DIGITS:
             raise ScenarioError(
-                f"{where}: the integer {_quote(token)} has more than {MAX_INT_DIGITS} digits; "
+                f"{where}: the integer {quote(token)} has more than {MAX_INT_DIGITS} digits; "
                 "write large numbers as floats such as 1.5e20"
             )
         return int(token)
@@ -215,10 +206,10 @@ def _split_assignment(text: str, option: str) -> tuple[str, str]:
     key, equals, rest = text.partition("=")
     key = key.strip()
     if not equals or not rest.strip():
-        raise ScenarioError(f"{option} {_quote(text)}: expected KEY=VALUES")
+        raise ScenarioError(f"{option} {quote(text)}: expected KEY=VALUES")
     if not _KEY.fullmatch(key):
         raise ScenarioError(
-            f"{option} {_quote(text)}: {_quote(key)} is not a dotted scenario key such as "
+            f"{option} {quote(text)}: {quote(key)} is not a dotted scenario key such as "
             "adaptation.gamma"
         )
     return key, rest
@@ -235,7 +226,7 @@ def parse_grid(text: str) -> tuple[str, list[Any]]:
 def _number(text: str, where: str) -> float:
     token = text.strip()
     if not _NUMBER.fullmatch(token):
-        raise ScenarioError(f"{where}: {_quote(token)} is not a number")
+        raise ScenarioError(f"{where}: {quote(token)} is not a number")
     return float(token)
 
 
@@ -244,8 +235,7 @@ def parse_distribution(text: str, *, where: str = "distribution") -> Distributio
     match = _DISTRIBUTION.fullmatch(text)
     if match is None or match.group(1) not in _DISTRIBUTIONS:
         raise ScenarioError(
-            f"{where}: {_quote(text.strip())} is not a distribution; use uniform(a,b) or "
-            "normal(m,s)"
+            f"{where}: {quote(text.strip())} is not a distribution; use uniform(a,b) or normal(m,s)"
         )
     name, inner = match.groups()
     args = [_number(item, where) for item in _split_top_level(inner, where)]
@@ -340,7 +330,7 @@ def _plan(
 
 
 def _describe_labels(labels: Mapping[str, Any]) -> str:
-    return ", ".join(f"{printable(k, limit=80)} = {_shorten(repr(v))}" for k, v in labels.items())
+    return ", ".join(f"{printable(k, limit=80)} = {quote(v)}" for k, v in labels.items())
 
 
 def _prepare(design: Design, labels: list[dict[str, Any]]) -> list[_Run]:
