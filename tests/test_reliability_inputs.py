@@ -480,10 +480,9 @@ def _flag_cases() -> Iterator[Any]:
             if value == "0" and flag in ACCEPTS_ZERO:
                 continue
             yield pytest.param(args, value, id=f"{flag}={value or 'empty'}")
-        for value in ("2.5", "1e9", "99999999999999999999999999999999"):
-            if flag in ("--runs", "--jobs", "--chunk-size", "--seed") and not (
-                flag != "--runs" and value == "1e9"
-            ):
+        # 1e9 runs is a valid number, refused by the sweep's work limit (test_reliability_bounds).
+        for value in ("2.5", "1e-3", "99999999999999999999999999999999"):
+            if flag in ("--runs", "--jobs", "--chunk-size", "--seed"):
                 yield pytest.param(args, value, id=f"{flag}={value[:12]}")
     for value in ("1e9", "1e-9", "20.001"):  # longer than t_final, shorter than dt
         yield pytest.param(FLAGS["--pe-window"], value, id=f"--pe-window={value}")
@@ -492,8 +491,8 @@ def _flag_cases() -> Iterator[Any]:
 
 @pytest.mark.parametrize("args, value", list(_flag_cases()))
 def test_bad_flag_values_exit_2_naming_the_flag(capsys, args, value):
-    """`certify --pe-window nan|0|-1|1e9`, `sweep --runs 1e9`, `sweep --timeout -1` said
-    "internal error" (exit 1) or went on to allocate; each is refused before any work."""
+    """`certify --pe-window nan|0|-1|1e9` and `sweep --timeout -1` said "internal error"
+    (exit 1); each bad value is refused before any work."""
     assert_exit_2_one_line([*args, value], capsys, args[-1])
 
 
@@ -694,7 +693,7 @@ def test_flag_values_are_in_range_or_refused(text):
     for parse, low, high in [
         (number_argument(low=0.0), 0.0, None),
         (number_argument(low=0.0, high=86_400.0), 0.0, 86_400.0),
-        (whole_argument(low=1, high=1_000_000), 1, 1_000_000),
+        (whole_argument(low=1, high=2**64 - 1), 1, 2**64 - 1),
     ]:
         try:
             value = parse(text)

@@ -14,11 +14,6 @@ from . import (
     whole_argument,
 )
 
-MAX_RUNS = 1_000_000
-"""Most random draws per grid point from the command line (``--runs``): every draw is planned,
-with its kernel inputs, before the first run, so 10^9 draws would need about 8 GB for the
-draws alone."""
-
 MAX_TIMEOUT_S = 86_400.0
 """Longest wait for a Dask scheduler (``--timeout``): one day."""
 
@@ -51,10 +46,11 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     p.add_argument(
         "--runs",
-        type=whole_argument(low=1, high=MAX_RUNS),
+        type=whole_argument(low=1),
         default=None,
         metavar="N",
-        help=f"random draws per grid point, 1 to {MAX_RUNS:,} (default 100 with --vary)",
+        help="random draws per grid point, a whole number >= 1 (default 100 with --vary; the "
+        "sweep's work limit bounds runs x steps)",
     )
     p.add_argument(
         "--seed",
