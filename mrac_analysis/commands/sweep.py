@@ -4,10 +4,18 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
-from . import add_scenario_argument, check_output_file
+from . import (
+    add_scenario_argument,
+    check_output_file,
+    number_argument,
+    path_argument,
+    whole_argument,
+)
+
+MAX_TIMEOUT_S = 86_400.0
+"""Longest wait for a Dask scheduler (``--timeout``): one day."""
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -38,14 +46,25 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     p.add_argument(
         "--runs",
-        type=int,
+        type=whole_argument(low=1),
         default=None,
         metavar="N",
-        help="random draws per grid point (default 100 with --vary)",
+        help="random draws per grid point, a whole number >= 1 (default 100 with --vary; the "
+        "sweep's work limit bounds runs x steps)",
     )
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     p.add_argument(
-        "--jobs", type=int, default=None, metavar="J", help="local threads (default: all cores)"
+        "--seed",
+        type=whole_argument(low=0, high=2**64 - 1),
+        default=0,
+        metavar="S",
+        help="random seed, a whole number from 0 to 2**64 - 1 (default 0)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=whole_argument(low=1),
+        default=None,
+        metavar="J",
+        help="local threads (default: all cores)",
     )
     p.add_argument(
         "--scheduler",
@@ -56,20 +75,23 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     p.add_argument(
         "--chunk-size",
-        type=int,
+        type=whole_argument(low=1),
         default=None,
         metavar="C",
         help="runs per task (default: a few tasks per worker thread); results do not depend on it",
     )
     p.add_argument(
         "--timeout",
-        type=float,
+        type=number_argument(low=0.0, high=MAX_TIMEOUT_S),
         default=5.0,
         metavar="SECONDS",
-        help="how long to wait for the scheduler (default 5)",
+        help="seconds to wait for the scheduler, > 0 and at most a day (default 5)",
     )
     p.add_argument(
-        "--out", type=Path, default=None, help="CSV file to write (atomically); default stdout"
+        "--out",
+        type=path_argument,
+        default=None,
+        help="CSV file to write (atomically); default stdout",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=run)

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import tomllib
-from pathlib import Path
 from typing import Any
 
 from ..exceptions import ScenarioError
-from . import add_scenario_argument, check_output_file
+from . import add_scenario_argument, check_output_file, path_argument
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -32,8 +31,15 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="laws to compare, NAME or NAME:KEY=VALUE,... (default: the scenario's "
         "[experiments.variants] laws, else gradient projection sigma e-mod dead-zone)",
     )
-    p.add_argument("--out", type=Path, default=None, help="CSV file to write (atomically)")
+    p.add_argument("--out", type=path_argument, default=None, help="CSV file to write (atomically)")
     p.set_defaults(handler=run)
+
+
+def _entry(text: str) -> str:
+    """A ``--laws`` entry as typed, for messages: escaped when unprintable, shortened."""
+    from ..validation import printable
+
+    return printable(text, limit=80)
 
 
 def parse_law(text: str) -> str | tuple[str, dict[str, Any]]:
@@ -42,13 +48,18 @@ def parse_law(text: str) -> str | tuple[str, dict[str, Any]]:
     name = name.strip()
     if not colon:
         return name
+    valid = (
+        "options must be KEY=VALUE pairs separated by commas, with TOML values (numbers, "
+        'true/false, [lists], "strings")'
+    )
+    if "\n" in options or "\r" in options:
+        raise ScenarioError(f"--laws {_entry(text)}: {valid} on one line")
     try:
         parsed = tomllib.loads(f"options = {{{options}}}")["options"]
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(
-            f"--laws {text}: options must be KEY=VALUE pairs separated by commas, with TOML "
-            f'values (numbers, true/false, [lists], "strings"): {exc}'
-        ) from None
+    except ValueError as exc:  # TOMLDecodeError, or an integer past Python's digit limit
+        raise ScenarioError(f"--laws {_entry(text)}: {valid}: {str(exc)[:200]}") from None
+    except RecursionError:
+        raise ScenarioError(f"--laws {_entry(text)}: {valid}, nested less deeply") from None
     return name, parsed
 
 
@@ -63,7 +74,7 @@ def _check_laws(design: Any, texts: list[str]) -> list[str | tuple[str, dict[str
             resolve_laws(design, [spec])
         except ScenarioError as exc:
             message = str(exc).removeprefix("laws[0]: ").replace("laws[0].", "")
-            raise ScenarioError(f"--laws {text}: {message}") from None
+            raise ScenarioError(f"--laws {_entry(text)}: {message}") from None
         laws.append(spec)
     return laws
 
