@@ -308,7 +308,10 @@ def test_a_name_at_the_filesystem_limit_can_be_written(tmp_path):
 def test_nul_in_an_output_path_is_bad_input(tmp_path, capsys):
     with pytest.raises(ValueError, match="NUL"):
         mio.write_text_atomically(f"{tmp_path}/a\0b.csv", "x")
-    assert main(["simulate", "--out", f"{tmp_path}/a\0b.csv"]) == 2
+    # A usage error: argparse exits 2 itself (the path is refused while parsing).
+    with pytest.raises(SystemExit) as exited:
+        main(["simulate", "--out", f"{tmp_path}/a\0b.csv"])
+    assert exited.value.code == 2
     assert "NUL" in capsys.readouterr().err
     assert _listing(tmp_path) == []
 
@@ -928,8 +931,10 @@ def test_a_worker_ends_when_its_parent_is_killed(death_signal):
 
 
 def test_report_refuses_nul_in_out_as_bad_input(tmp_path, capsys):
-    code = main(["report", "--out", f"{tmp_path}/a\0b", "--quiet", "--experiments", "nominal"])
-    assert code == 2
+    # Refused while parsing: argparse exits 2 itself.
+    with pytest.raises(SystemExit) as exited:
+        main(["report", "--out", f"{tmp_path}/a\0b", "--quiet", "--experiments", "nominal"])
+    assert exited.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "NUL" in err
     assert _listing(tmp_path) == []
