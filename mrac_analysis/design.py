@@ -17,6 +17,7 @@ import sympy
 
 from ._typing import Float1D, Float2D
 from .laws import AdaptiveLaw
+from .limits import Limits, recorded_samples
 from .reference import IdealGains, ReferenceModel
 from .structure import MatchedPlant, exact_number
 
@@ -38,6 +39,7 @@ class SimulationSettings:
     ``"sampled"`` integrates plant and reference model by RK4 at ``dt`` while the controller and a
     forward-Euler estimator run every ``sample_period`` with zero-order hold (section 8.1).
     ``record_every`` keeps every k-th sample (and the last); metrics still see every step.
+    ``limits`` bound the work of a run, a sweep and the certificates (:mod:`mrac_analysis.limits`).
     """
 
     dt: float
@@ -45,6 +47,7 @@ class SimulationSettings:
     method: Literal["rk4", "sampled"] = "rk4"
     sample_period: float | None = None
     record_every: int = 1
+    limits: Limits = field(default_factory=Limits)
 
     @property
     def n_steps(self) -> int:
@@ -61,8 +64,7 @@ class SimulationSettings:
     @property
     def n_recorded(self) -> int:
         """Samples the trajectory keeps: every ``record_every``-th step and the last."""
-        n = self.n_steps
-        return n // self.record_every + 1 + (1 if n % self.record_every else 0)
+        return recorded_samples(self.n_steps, self.record_every)
 
 
 @dataclass(frozen=True)

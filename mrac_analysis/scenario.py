@@ -9,7 +9,6 @@ naming the file (when there is one) and the key at fault.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import difflib
 import math
 import tomllib
@@ -26,6 +25,8 @@ from .exceptions import ScenarioError
 from .expressions import check_identifier, parse_expression
 from .io import read_bounded
 from .laws import LAWS, law_from_options
+from .limits import KEYS as LIMIT_KEYS
+from .limits import check_run, check_steps, limits_from_table
 from .reference import ReferenceModel, ideal_gains
 from .structure import analyse_structure
 from .validation import as_number, as_positive_definite, as_vector, describe
@@ -43,8 +44,9 @@ BUILTIN_SCENARIOS: tuple[str, ...] = ("lesson-18-2", "robust-variants")
 
 DEFAULT_SCENARIO = "lesson-18-2"
 
-# Refuse trajectories whose recorded arrays alone would exceed this (suggest record_every).
-MAX_RECORD_BYTES = 4 * 1024**3
+WHOLE_STEP_TOLERANCE = 1e-12
+"""Relative distance of ``t_final / dt`` (and ``sample_period / dt``) from a whole number that is
+taken as rounding of the division; anything larger is refused (see ``_whole_steps``)."""
 
 MAX_SCENARIO_BYTES = 1024**2
 """Largest scenario file or text accepted: scenarios are a few kB, and tomllib needs about a
@@ -73,7 +75,7 @@ _TABLES: dict[str, tuple[str, ...]] = {
     "reference_model": ("A", "B", "initial_state"),
     "command": ("r",),
     "adaptation": ("law", "gamma", "Q", "initial_estimate"),
-    "simulation": ("dt", "t_final", "method", "sample_period", "record_every"),
+    "simulation": ("dt", "t_final", "method", "sample_period", "record_every", *LIMIT_KEYS),
     "uncertainty": ("matched", "unmatched", "noise"),
     "actuator": ("limit", "mode"),
 }
@@ -336,19 +338,12 @@ def _build(document: Mapping[str, Any]) -> Design:
     if check_initial is not None:
         check_initial(theta0)
 
-    simulation = _simulation(_table(doc, "simulation", required=True), n=n, p=p)
     uncertainty = _uncertainty(
         _table(doc, "uncertainty", required=False), states=states, n=n, symbols=all_symbols
     )
-    noise_bytes = (simulation.n_steps + 1) * n * 8
-    if uncertainty.noise is not None and noise_bytes > MAX_RECORD_BYTES:
-        # The simulation draws the noise of every step up front, whatever record_every is.
-        raise ScenarioError(
-            f"uncertainty.noise: noise for {simulation.n_steps:,} steps needs "
-            f"{noise_bytes / 1024**3:.1f} GiB (limit {MAX_RECORD_BYTES / 1024**3:.0f} GiB) "
-            "whatever record_every is; lengthen simulation.dt or shorten simulation.t_final to at "
-            f"most {MAX_RECORD_BYTES // (8 * n) - 1:,} steps"
-        )
+    simulation = _simulation(
+        _table(doc, "simulation", required=True), n=n, p=p, noise=uncertainty.noise is not None
+    )
     actuator = _actuator(_table(doc, "actuator", required=False))
     # The report's [experiments] table is checked here, at load time, so that a typo in it is
     # an error for every command, not only when a report runs. Imported late and only for a
@@ -378,20 +373,36 @@ def _build(document: Mapping[str, Any]) -> Design:
     )
 
 
-def _simulation(table: dict[str, Any], *, n: int, p: int) -> SimulationSettings:
+def _whole_steps(value: float, dt: float, *, key: str, steps_word: str) -> int:
+    """``value / dt`` as a whole number, refusing anything but rounding of the division.
+
+    ``value / dt`` of two decimal literals is off a whole number by a few ulps (``20 / 1e-3`` is
+    ``20000.000000000004``); :data:`WHOLE_STEP_TOLERANCE` is far above that and far below any
+    intended fraction, so a horizon or a period is never silently changed by rounding.
+    """
+    ratio = value / dt
+    whole = round(ratio)
+    if whole < 1 or abs(ratio - whole) > WHOLE_STEP_TOLERANCE * max(1.0, ratio):
+        below = max(1, math.floor(ratio)) * dt
+        above = max(1, math.ceil(ratio)) * dt
+        nearest = f"{below:.12g}" if below == above else f"{below:.12g} or {above:.12g}"
+        raise ScenarioError(
+            f"{key}: {value!r} is not a whole number of {steps_word} dt = {dt!r} "
+            f"({ratio:.12g} steps); use {nearest}"
+        )
+    return whole
+
+
+def _simulation(table: dict[str, Any], *, n: int, p: int, noise: bool) -> SimulationSettings:
     _check_keys("simulation", table)
+    limits = limits_from_table(table)
     dt = as_number(_required("simulation", table, "dt"), key="simulation.dt", positive=True)
     t_final = as_number(
         _required("simulation", table, "t_final"), key="simulation.t_final", positive=True
     )
-    steps = t_final / dt
-    if steps > 1e12:
-        raise ScenarioError(f"simulation.t_final: t_final/dt = {steps:.3g} steps; at most 1e12")
-    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-        raise ScenarioError(
-            f"simulation.t_final: must be a whole number of steps dt = {dt:g}; "
-            f"t_final/dt = {steps:.9g}"
-        )
+    # Before rounding: t_final/dt may be 1e300 (or inf) steps.
+    check_steps(t_final / dt, limits)
+    _whole_steps(t_final, dt, key="simulation.t_final", steps_word="steps")
     method = _string(table.get("method", "rk4"), key="simulation.method")
     if method not in ("rk4", "sampled"):
         raise ScenarioError(f"simulation.method: must be 'rk4' or 'sampled', got {method!r}")
@@ -402,12 +413,13 @@ def _simulation(table: dict[str, Any], *, n: int, p: int) -> SimulationSettings:
         sample_period = as_number(
             table["sample_period"], key="simulation.sample_period", positive=True
         )
-        ratio = sample_period / dt
-        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+        if sample_period > t_final:
+            # The controller samples at t = 0 and then never again within the horizon.
             raise ScenarioError(
-                f"simulation.sample_period: must be a whole multiple of dt = "
-                f"{dt:g}; got {sample_period:g} ({ratio:.9g} dt)"
+                f"simulation.sample_period: {sample_period!r} is longer than the horizon "
+                f"simulation.t_final = {t_final!r}; the controller would sample only at t = 0"
             )
+        _whole_steps(sample_period, dt, key="simulation.sample_period", steps_word="steps")
     elif method == "sampled":
         raise ScenarioError("simulation.sample_period: required when method = 'sampled'")
     record_every = table.get("record_every", 1)
@@ -426,21 +438,9 @@ def _simulation(table: dict[str, Any], *, n: int, p: int) -> SimulationSettings:
         method=method,  # type: ignore[arg-type]
         sample_period=sample_period,
         record_every=record_every,
+        limits=limits,
     )
-    row_bytes = (2 * n + p + 4) * 8
-    needed = settings.n_recorded * row_bytes
-    if needed > MAX_RECORD_BYTES:
-        keep = math.ceil(needed / MAX_RECORD_BYTES) * record_every
-        # The first and last samples are always kept, so the ratio alone can fall just short.
-        while dataclasses.replace(settings, record_every=keep).n_recorded * row_bytes > (
-            MAX_RECORD_BYTES
-        ):
-            keep += record_every
-        raise ScenarioError(
-            f"simulation: recording {settings.n_recorded:,} samples needs {needed / 1024**3:.1f} "
-            f"GiB (limit {MAX_RECORD_BYTES / 1024**3:.0f} GiB); set simulation.record_every >= "
-            f"{keep} to keep every {keep}-th sample (metrics still use every step)"
-        )
+    check_run(settings.n_recorded, settings.n_steps, n=n, p=p, noise=noise, limits=limits)
     return settings
 
 

@@ -33,9 +33,9 @@ from scenario_docs import FULL_DOC, LESSON_DOC, LESSON_TEXT
 import mrac_analysis as ma
 from mrac_analysis.cli import main
 from mrac_analysis.exceptions import ScenarioError
+from mrac_analysis.limits import Limits
 from mrac_analysis.scenario import (
     MAX_EXPANDED_TERMS,
-    MAX_RECORD_BYTES,
     MAX_SCENARIO_BYTES,
 )
 
@@ -770,15 +770,16 @@ def test_rounding_level_asymmetry_is_symmetrised_and_noted(write, dotted):
         ({"simulation.dt": -1e-3}, "simulation.dt: must be > 0"),
         ({"simulation.t_final": 0}, "simulation.t_final: must be > 0"),
         ({"simulation.t_final": -20.0}, "simulation.t_final: must be > 0"),
-        ({"simulation.dt": 1e-300}, "at most 1e12"),
-        ({"simulation.dt": 5e-324}, "at most 1e12"),
+        ({"simulation.dt": 1e-300}, "simulation.max_steps = 1e+08"),
+        ({"simulation.dt": 5e-324}, "simulation.max_steps = 1e+08"),
         ({"simulation.dt": 30.0}, "whole number of steps"),
         ({"simulation.record_every": 0}, "simulation.record_every"),
         ({"simulation.record_every": -5}, "simulation.record_every"),
         ({"simulation.record_every": 2**63}, "at most 2**63 - 1"),
         ({"simulation.record_every": 1.5}, "simulation.record_every"),
         ({"simulation.method": "sampled", "simulation.sample_period": 0}, "sample_period"),
-        ({"simulation.method": "sampled", "simulation.sample_period": 1e-4}, "whole multiple"),
+        ({"simulation.method": "sampled", "simulation.sample_period": 1e-4}, "whole number"),
+        ({"simulation.method": "sampled", "simulation.sample_period": 1e16}, "longer than"),
     ],
 )
 def test_bad_steps(write, changes, fragment):
@@ -794,23 +795,26 @@ def _suggested_record_every(message: str) -> int:
     return int(match.group(1))
 
 
-@pytest.mark.parametrize("t_final", [1e8, 2e6, 161_061.272], ids=["1e11", "2e9", "edge"])
+@pytest.mark.parametrize("t_final", [1e5, 5e4, 41_297.762], ids=["1e8", "5e7", "edge"])
 def test_trajectories_too_big_for_memory_are_refused_before_allocating(write, t_final):
-    """161061.272 s at dt = 1 ms is the edge where the ratio of sizes alone falls one short."""
+    """At dt = 1 ms, 41297.762 s is the edge where the ratio of sizes alone falls one short:
+    4 GiB / 104 bytes per sample (13 signals) = 41,297,762 samples, one fewer than recorded."""
     path = write(with_key(LESSON_DOC, "simulation.t_final", t_final))
     tracemalloc.start()
     try:
-        message = assert_refused(path, "simulation: recording", "GiB")
+        message = assert_refused(path, "simulation: ", "recorded samples", "GiB")
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
     assert peak < 64 * 1024**2, peak
-    needed = re.search(r"needs ([\d.]+) GiB", message)
-    assert needed and float(needed.group(1)) > MAX_RECORD_BYTES / 1024**3
+    limit = Limits().max_memory_bytes
+    needed = re.search(r"need ([\d,]+) bytes", message)
+    assert needed and int(needed.group(1).replace(",", "")) > limit
     keep = _suggested_record_every(message)
     doc = with_key(LESSON_DOC, "simulation.t_final", t_final)
     design = ma.load_scenario(with_key(doc, "simulation.record_every", keep))
-    assert design.simulation.n_recorded * (2 * 2 + 2 + 4) * 8 <= MAX_RECORD_BYTES
+    # Recorded: t, x (2), xm (2), thetahat (2), u, u_command, sigma, r and phi (2).
+    assert design.simulation.n_recorded * 13 * 8 <= limit
     # The suggestion is the smallest that fits.
     assert_refused(with_key(doc, "simulation.record_every", keep - 1), "record_every >=")
 
@@ -819,9 +823,11 @@ def test_noise_for_every_step_is_counted_whatever_record_every_is(write):
     """The noise is drawn for every step up front, so record_every cannot make it fit."""
     doc = with_key(FULL_DOC, "simulation.t_final", 1e6)
     doc = with_key(doc, "simulation.record_every", 10**6)
+    doc = with_key(doc, "simulation.max_steps", 10**9)
     assert ma.load_scenario(without_key(doc, "uncertainty.noise")).simulation.n_recorded == 1001
-    message = assert_refused(write(doc), "uncertainty.noise: noise for 1,000,000,000 steps", "GiB")
-    assert "at most 268,435,455 steps" in message
+    # (1e9 + 1) steps x 2 states x 8 bytes = 14.9 GiB
+    message = assert_refused(write(doc), "the noise of every step alone needs 14.9 GiB")
+    assert "lengthen simulation.dt" in message
 
 
 # --- the command line -----------------------------------------------------------------------
@@ -876,7 +882,7 @@ CLI_CASES = [
         id="asymmetric-Q",
     ),
     pytest.param(
-        with_key(LESSON_DOC, "simulation.t_final", 1e8),
+        with_key(LESSON_DOC, "simulation.t_final", 1e5),
         [],
         "record_every >= ",
         id="too-long",
