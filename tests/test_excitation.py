@@ -58,7 +58,17 @@ def test_circle_is_persistently_exciting(circle: tuple[np.ndarray, np.ndarray]) 
     assert cert.alpha == pytest.approx(np.pi, abs=1e-6)  # trapezoid error on a fine grid: ~1e-13
     assert cert.persistently_exciting
     assert cert.verified
-    assert cert.margin == pytest.approx(cert.alpha - cert.threshold)
+    # Between evaluated starts the overlap of neighbouring windows (length L = T - s h for a
+    # stride of s samples) bounds every window from below: (L - |sin L|)/2 < pi, within 5 % of it
+    # for any stride up to a quarter window... here s is a few samples, so within 1 %.
+    assert np.pi * 0.99 < cert.alpha_lower_bound <= cert.alpha
+    # Every 2 pi window carries pi I, so the first and the last windows agree (ratio 1) and the
+    # sustained-excitation margin is pi - 0.1 pi, below the excitation margin ~pi.
+    assert cert.decay_ratio == pytest.approx(1.0, abs=1e-9)
+    assert cert.margin == pytest.approx(0.9 * np.pi, abs=1e-9)
+    assert cert.starts_total == 9001  # every sample start in [0, 9 * 2 pi]
+    assert cert.starts_unresolved == 0
+    assert cert.sustained
     # Clarabel on data scaled to max lambda_max = 1: accuracy ~1e-8, well inside 1e-6 relative.
     assert cert.alpha_cvxpy is not None
     assert cert.alpha_cvxpy == pytest.approx(cert.alpha, rel=1e-6)
@@ -160,7 +170,7 @@ def test_scan_windows_and_automatic_window(circle: tuple[np.ndarray, np.ndarray]
     default = scan_windows(t, phi)
     assert len(default) == 24
     assert default[0][0] == pytest.approx(10 * (t[1] - t[0]))
-    assert default[-1][0] == pytest.approx(t[-1] / 2)
+    assert default[-1][0] == pytest.approx(t[-1] / 4)  # a quarter of the horizon (was half)
     cert = excitation_certificate(t, phi, use_cvxpy=False)
     assert cert.verified
     assert any("chosen automatically" in note for note in cert.notes)

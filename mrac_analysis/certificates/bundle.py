@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..limits import check_certificate_dimension, check_excitation
 from .base import to_jsonable
 from .decrease import DecreaseCertificate, decrease_certificate
 from .excitation import ExcitationCertificate, excitation_certificate
@@ -163,6 +164,12 @@ def certify(
     """
     from ..simulation import simulate
 
+    limits = design.simulation.limits
+    # Before simulating: refuse certificates too big to compute (exit 2, naming the limit).
+    check_certificate_dimension(
+        f"plant.states: {design.plant.n_states} states", design.plant.n_states, limits
+    )
+    check_excitation(design.simulation.n_recorded, design.plant.n_parameters, limits)
     run = simulate(design) if trajectory is None else trajectory
     excitation = excitation_certificate(
         run.t,
@@ -170,6 +177,7 @@ def certify(
         window=pe_window,
         parameter_names=design.plant.parameter_names,
         solver=solver,
+        limits=limits,
     )
     decrease = decrease_certificate(run.t, run.V, run.e, design.Q)
     return CertificateSet(

@@ -20,6 +20,7 @@ import numpy as np
 from ..certificates.excitation import ExcitationCertificate, excitation_certificate
 from ..design import Design
 from ..exceptions import ScenarioError
+from ..limits import check_excitation
 from ..scenario import design_with
 from .config import DEFAULT_COMMANDS, validate_commands, validate_pe_window
 from .runs import METRIC_COLUMNS, run_design
@@ -107,6 +108,9 @@ def excitation_study(
             raise ScenarioError(f"commands.{name}: {exc}") from None
 
     names = design.plant.parameter_names
+    # Before any run: every run's certificate is of the same size (same samples and parameters).
+    limits = design.simulation.limits
+    check_excitation(design.simulation.n_recorded, design.plant.n_parameters, limits)
     rows: list[dict[str, Any]] = []
     trajectories: dict[str, Any] = {}
     certificates: dict[str, ExcitationCertificate] = {}
@@ -135,6 +139,7 @@ def excitation_study(
                 window=window,
                 parameter_names=names,
                 solver=solver,
+                limits=limits,
             )
             certificates[run] = certificate
             direction = certificate.weakest_direction
