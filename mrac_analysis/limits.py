@@ -12,7 +12,7 @@ the validators.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,6 +31,7 @@ __all__ = [
     "limits_from_table",
     "recorded_samples",
     "run_bytes",
+    "sweep_run_bytes",
 ]
 
 GIB = 1024**3
@@ -42,9 +43,9 @@ long a refused run would take. Larger models cost more per step."""
 AUX_SIGNALS = 4
 """Signals the kernel records besides the state: u, u_command, sigma, r."""
 
-SWEEP_RUN_BYTES = 16 * 1024
-"""Memory a sweep keeps per planned run besides its arrays (labels, kernel inputs, table row);
-measured at about 6 KiB for the lesson, rounded up."""
+SWEEP_RUN_BYTES = 8 * 1024
+"""Memory a sweep keeps per planned run besides its matrices (labels, kernel inputs, table row):
+measured at about 1.5 KiB planned plus as much for the row for the lesson, doubled."""
 
 
 @dataclass(frozen=True)
@@ -198,16 +199,24 @@ def check_run(
     )
 
 
-def check_sweep(runs: int, steps: int, limits: Limits, *, run_memory: int = 0) -> None:
-    """Refuse a sweep of ``runs`` runs of ``steps`` steps each beyond the sweep limits.
+def check_sweep(
+    runs: int, steps: int | Sequence[int], limits: Limits, *, run_memory: int = 0
+) -> None:
+    """Refuse a sweep of ``runs`` runs beyond the sweep limits.
 
-    ``run_memory`` is the bytes each planned run keeps besides :data:`SWEEP_RUN_BYTES` (its
-    kernel inputs' arrays).
+    ``steps`` is the steps of every run (an int when they all have the same), ``run_memory``
+    the bytes each planned run keeps besides :data:`SWEEP_RUN_BYTES` (its kernel inputs'
+    matrices, :func:`sweep_run_bytes`).
     """
-    total = runs * steps
+    if isinstance(steps, int):
+        total = runs * steps
+        counted = f"{runs:,} runs x {steps:,} steps = {total:.3g}"
+    else:
+        total = sum(steps)
+        counted = f"{runs:,} runs, {total:.3g} in all,"
     if total > limits.max_sweep_steps:
         raise ScenarioError(
-            f"sweep: {runs:,} runs x {steps:,} steps = {total:.3g} integration steps (about "
+            f"sweep: {counted} integration steps (about "
             f"{_duration(total * STEP_SECONDS)} on one core for the lesson's model), more than "
             f"simulation.max_sweep_steps = {limits.max_sweep_steps:.3g}; use fewer runs or grid "
             "values, or raise simulation.max_sweep_steps"
@@ -239,6 +248,12 @@ def check_excitation(n_samples: int, p: int, limits: Limits, *, cross_check: boo
         )
     if cross_check:
         check_certificate_dimension(f"plant.parameters: {p} parameters", p, limits)
+
+
+def sweep_run_bytes(n: int, p: int) -> int:
+    """Bytes of one planned run's kernel-input arrays (``Am``, ``gamma``, vectors), twice: once
+    planned and once stacked into its batch."""
+    return 2 * 8 * (n * n + p * p + 6 * n + 4 * p)
 
 
 def check_certificate_dimension(what: str, size: int, limits: Limits) -> None:

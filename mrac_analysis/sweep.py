@@ -36,6 +36,7 @@ from .exceptions import ScenarioError
 from .experiments.runs import METRIC_COLUMNS
 from .experiments.table import RunTable
 from .laws import LAWS
+from .limits import check_sweep, sweep_run_bytes
 from .scenario import design_with
 from .simulation.codegen import KernelSource, load_kernel
 from .simulation.run import (
@@ -293,8 +294,20 @@ def _plan(
     runs: int,
     seed: int,
 ) -> list[dict[str, Any]]:
+    """The labels of every run, after checking the sweep's size against the design's limits.
+
+    The size is checked before anything is drawn or built (``--runs 1e9`` allocates nothing):
+    the number of runs times the design's steps, and the memory the planned runs keep.
+    """
+    total = math.prod(len(values) for _, values in grid) * runs
+    plant = design.plant
+    check_sweep(
+        total,
+        design.simulation.n_steps,
+        design.simulation.limits,
+        run_memory=sweep_run_bytes(plant.n_states, plant.n_parameters),
+    )
     points = list(itertools.product(*(values for _, values in grid))) or [()]
-    total = len(points) * runs
     rng = np.random.default_rng(seed)
     draws = {key: dist.sample(rng, total) for key, dist in vary}
     labels = []
@@ -545,11 +558,13 @@ def sweep(
     if out is not None:
         _check_output(Path(out))
 
-    labels = _plan(design, grid_items, vary_items, runs, seed)
     keys = [key for key, _ in grid_items] + [key for key, _ in vary_items]
     _check_keys(keys)
+    labels = _plan(design, grid_items, vary_items, runs, seed)
     planned = _prepare(design, labels)
     total = len(planned)
+    # Runs that rebuild the design (e.g. a grid over simulation.dt) may have other step counts.
+    check_sweep(total, [run.inputs.n_steps for run in planned], design.simulation.limits)
     if progress is not None:
         progress(0, total)
     if scheduler is not None:
