@@ -241,8 +241,8 @@ def check_excitation(n_samples: int, p: int, limits: Limits, *, cross_check: boo
     needed = excitation_bytes(n_samples, p)
     if needed > limits.max_memory_bytes:
         raise ScenarioError(
-            f"excitation certificate: {n_samples:,} samples x {p} parameters need "
-            f"{needed / GIB:.1f} GiB for the cumulative Gram sums ({2 * p * p} values per "
+            f"excitation certificate: {n_samples:,} samples x {p} parameters need {needed:,} "
+            f"bytes ({needed / GIB:.1f} GiB) for the cumulative Gram sums ({2 * p * p} values per "
             f"sample), more than simulation.max_memory_gib = {limits.max_memory_gib:g}; record "
             "fewer samples (simulation.record_every) or raise simulation.max_memory_gib"
         )
