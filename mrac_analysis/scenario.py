@@ -387,7 +387,7 @@ def _whole_steps(value: float, dt: float, *, key: str, steps_word: str) -> int:
         above = max(1, math.ceil(ratio)) * dt
         nearest = f"{below:.12g}" if below == above else f"{below:.12g} or {above:.12g}"
         raise ScenarioError(
-            f"{key}: {value!r} is not a whole number of {steps_word} dt = {dt!r} "
+            f"{key}: {value:.12g} is not a whole number of {steps_word} dt = {dt:.12g} "
             f"({ratio:.12g} steps); use {nearest}"
         )
     return whole

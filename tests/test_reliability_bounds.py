@@ -383,3 +383,32 @@ def test_certify_require_pe_fails_for_the_constant_command(tmp_path, capsys):
     assert 'r = "1"' in path.read_text()
     assert main(["certify", str(path), "--require-pe"]) == 1
     assert "persistent excitation: no" in capsys.readouterr().out
+
+
+def _circle() -> tuple[np.ndarray, np.ndarray]:
+    t = np.linspace(0.0, 10 * 2 * np.pi, 10_001)
+    return t, np.column_stack([np.sin(t), np.cos(t)])
+
+
+def test_a_threshold_between_overlap_and_window_refines_down_to_neighbours():
+    """phi = [sin t, cos t]: every 2 pi window is pi I, an overlap of a few samples less is
+    (L - |sin L|)/2 < pi - 1e-3. With the threshold at pi - 1e-4 only exact windows clear it,
+    so the certificate must evaluate every one of the 9001 starts."""
+    t, phi = _circle()
+    cert = excitation_certificate(t, phi, window=2 * np.pi, threshold=np.pi - 1e-4)
+    assert cert.persistently_exciting and cert.verified
+    assert cert.window_starts.shape[0] == cert.starts_total == 9001
+    assert cert.alpha_lower_bound == pytest.approx(np.pi, abs=1e-9)  # trapezoid exact, ~1e-13
+
+
+def test_past_the_evaluation_limit_the_verdict_is_not_shown(monkeypatch):
+    from mrac_analysis.certificates import excitation
+
+    monkeypatch.setattr(excitation, "MAX_EVALUATIONS", 3000)
+    t, phi = _circle()
+    cert = excitation_certificate(t, phi, window=2 * np.pi, threshold=np.pi - 1e-4)
+    assert cert.alpha > cert.threshold  # no evaluated window fails...
+    assert cert.starts_unresolved > 0  # ...but the bound could not be closed everywhere
+    assert not cert.persistently_exciting and not cert.verified
+    assert "not shown to be persistently exciting" in cert.explanation
+    assert "the limit of 3000" in cert.explanation

@@ -156,9 +156,12 @@ BAD = [
     ({"dts": (1e-3, 1e-3)}, r"dts: lists a step size twice"),
     ({"dts": (1e-3,), "reference_dt": 1e-3}, r"reference_dt: must be smaller than every dt"),
     ({"dts": (1e-3,), "reference_dt": 0.0}, r"reference_dt: must be > 0"),
-    ({"dts": (1e-3,), "sample_periods": (1.5e-3,)}, r"simulation\.sample_period: must be a whole"),
+    (
+        {"dts": (1e-3,), "sample_periods": (1.5e-3,)},
+        r"simulation\.sample_period: 0\.0015 is not a whole number of steps",
+    ),
     ({"dts": (1e-3,), "sample_periods": (0.0,)}, r"sample_periods\[0\]: must be > 0"),
-    ({"dts": (3e-3,)}, r"simulation\.t_final: must be a whole number of steps"),
+    ({"dts": (3e-3,)}, r"simulation\.t_final: 1 is not a whole number of steps dt = 0\.0003"),
 ]
 
 

@@ -121,7 +121,7 @@ def test_sample_period_must_be_a_multiple_of_dt(lesson):
     with pytest.raises(ScenarioError, match="sample_period: required"):
         ma.load_scenario(doc)
     doc["simulation"]["sample_period"] = 0.0025
-    with pytest.raises(ScenarioError, match="whole multiple of dt"):
+    with pytest.raises(ScenarioError, match=r"0\.0025 is not a whole number of steps dt = 0\.001"):
         ma.load_scenario(doc)
     doc["simulation"]["sample_period"] = 0.01
     assert ma.load_scenario(doc).simulation.sample_ratio == 10

@@ -2,10 +2,12 @@
 
 The regressor ``phi`` is persistently exciting (PE) if some ``T > 0`` and ``alpha > 0`` give
 ``int_t^{t+T} phi phi^T dtau >= alpha I`` for all ``t``. On recorded data this is a finite check:
-the Gram matrix of every window of length ``T`` whose start is a sample time, over the recorded
-horizon only. When it fails, the eigenvector of the smallest eigenvalue of the worst window is the
-parameter combination ``v^T theta`` the data cannot identify: the tracking proof forces only
-``thetatilde^T phi -> 0``, which leaves ``thetatilde`` free along ``v``.
+the Gram matrix of every window of length ``T`` whose start is a sample time (evaluated, or
+bounded below by the overlap of its evaluated neighbours), over the recorded horizon only, and
+an excitation that does not die out across that horizon. When the first fails, the eigenvector of
+the smallest eigenvalue of the worst window is the parameter combination ``v^T theta`` the data
+cannot identify: the tracking proof forces only ``thetatilde^T phi -> 0``, which leaves
+``thetatilde`` free along ``v``.
 """
 
 from __future__ import annotations
