@@ -128,10 +128,11 @@ def test_sample_period_must_be_a_multiple_of_dt(lesson):
 
 
 def test_huge_horizon_is_refused_before_allocating(lesson):
-    doc = set_key(base_doc(lesson), "simulation.t_final", 1e8)
+    # 1e8 steps (the default simulation.max_steps) recorded at every step: 10.4 GB.
+    doc = set_key(base_doc(lesson), "simulation.t_final", 1e5)
     with pytest.raises(ScenarioError, match=r"GiB.*record_every >= \d+"):
         ma.load_scenario(doc)
-    doc["simulation"]["record_every"] = 100_000_000
+    doc["simulation"]["record_every"] = 100_000
     assert ma.load_scenario(doc).simulation.n_recorded == 1001
 
 
