@@ -13,6 +13,7 @@ import importlib
 import os
 import sys
 import traceback
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -68,7 +69,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        return handler(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            return handler(args)
     except (ScenarioError, SolverError) as exc:
         # A missing or unusable solver is an input/environment problem, not a failed check.
         return _fail(args, exc, EXIT_BAD_INPUT)
@@ -100,6 +103,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_FAILED
+
+
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
+    """A warning as one line on stderr (the library's warnings name the setting at fault)."""
+    print(f"mrac-analysis: warning: {message}", file=sys.stderr)
 
 
 def _fail(args: Any, exc: BaseException, code: int) -> int:

@@ -7,27 +7,59 @@ through the same validation.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any, Literal
 
+import numpy as np
 import sympy
 
 from ._typing import Float1D, Float2D
+from .exceptions import ScenarioError
 from .laws import AdaptiveLaw
 from .reference import IdealGains, ReferenceModel
+from .stepsize import check_reference_step
 from .structure import MatchedPlant, exact_number
+from .validation import as_matrix, as_positive_definite, as_vector
 
 if TYPE_CHECKING:
     from .certificates.lyapunov import LyapunovCertificate
     from .simulation.codegen import KernelSource
 
-__all__ = ["Actuator", "Design", "Noise", "SimulationSettings", "Uncertainty"]
+__all__ = ["Actuator", "Design", "Noise", "SimulationSettings", "Uncertainty", "frozen_array"]
 
 TIME = sympy.Symbol("t", real=True)
 """The time symbol shared by commands and disturbances."""
+
+
+def frozen_array(value: np.ndarray) -> np.ndarray:
+    """``value`` as a read-only float64 array that owns its data (copied unless it already is).
+
+    A read-only view of a writable array is copied too: its owner could still change it.
+    """
+    if (
+        isinstance(value, np.ndarray)
+        and value.dtype == np.float64
+        and not value.flags.writeable
+        and value.base is None
+        and value.flags.c_contiguous
+    ):
+        return value
+    out = np.array(value, dtype=np.float64, order="C", copy=True)
+    out.setflags(write=False)
+    return out
+
+
+def _frozen_fields(obj: Any, names: tuple[str, ...]) -> Any:
+    """``obj`` (a frozen dataclass) with its array fields ``names`` read-only (``obj`` itself when
+    they already are)."""
+    frozen = {name: frozen_array(getattr(obj, name)) for name in names}
+    if all(frozen[name] is getattr(obj, name) for name in names):
+        return obj
+    return dataclasses.replace(obj, **frozen)
 
 
 @dataclass(frozen=True)
@@ -130,6 +162,19 @@ class Design:
         and rebuilding is how sweeps vary keys.
     notes : tuple of str
         Remarks from validation (symmetrised matrices, ...).
+
+    Every array of a design (its own and those of ``plant``, ``reference`` and ``gains``) is a
+    read-only copy checked for shape and finiteness when the design is built, also by
+    :func:`dataclasses.replace`: an in-place edit cannot desynchronise the cached certificates
+    or reach the compiled kernel. ``gamma`` and ``Q`` must be symmetric positive definite, and
+    ``simulation.dt`` must lie inside RK4's stability region for the eigenvalues of ``Am``
+    (:func:`~mrac_analysis.stepsize.check_reference_step`, which also warns when it is
+    inaccurate).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the field, what was expected and what was received.
     """
 
     name: str
@@ -147,6 +192,37 @@ class Design:
     actuator: Actuator = field(default_factory=Actuator)
     document: dict[str, Any] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        n, p = self.plant.n_states, self.plant.n_parameters
+        shapes = {
+            "plant.A": (self.plant.A, (n, n)),
+            "plant.b": (self.plant.b, (n,)),
+            "plant.theta": (self.plant.theta, (p,)),
+            "reference.Am": (self.reference.Am, (n, n)),
+            "reference.bm": (self.reference.bm, (n,)),
+            "reference.initial_state": (self.reference.initial_state, (n,)),
+            "gains.kx": (self.gains.kx, (n,)),
+            "initial_state": (self.initial_state, (n,)),
+            "initial_estimate": (self.initial_estimate, (p,)),
+        }
+        for key, (value, shape) in shapes.items():
+            _check_shape(value, key=key, shape=shape)
+        kr = np.asarray(self.gains.kr)
+        if kr.shape != () or not np.isreal(kr) or not np.isfinite(kr):
+            raise ScenarioError(f"gains.kr: expected a finite number, got {self.gains.kr!r}")
+        gamma, _ = as_positive_definite(_square(self.gamma, "gamma", p), key="gamma", size=p)
+        Q, _ = as_positive_definite(_square(self.Q, "Q", n), key="Q", size=n, allow_diagonal=False)
+        set_field = object.__setattr__
+        set_field(self, "gamma", frozen_array(gamma))
+        set_field(self, "Q", frozen_array(Q))
+        set_field(self, "initial_state", frozen_array(self.initial_state))
+        set_field(self, "initial_estimate", frozen_array(self.initial_estimate))
+        set_field(self, "plant", _frozen_fields(self.plant, ("A", "b", "theta")))
+        set_field(self, "reference", _frozen_fields(self.reference, ("Am", "bm", "initial_state")))
+        set_field(self, "gains", _frozen_fields(self.gains, ("kx",)))
+        settings = self.simulation
+        check_reference_step(self.reference.Am, settings.dt, settings.t_final)
 
     @property
     def structure(self) -> MatchedPlant:
@@ -230,3 +306,20 @@ class Design:
 
     def __str__(self) -> str:
         return self.summary()
+
+
+def _check_shape(value: Any, *, key: str, shape: tuple[int, ...]) -> None:
+    """ScenarioError unless ``value`` is a finite real array of ``shape`` (named ``key``)."""
+    received = np.shape(value)
+    if received != shape:
+        raise ScenarioError(f"{key}: expected shape {shape}, got shape {received}")
+    if len(shape) == 1:
+        as_vector(value, key=key, length=shape[0])
+    else:
+        as_matrix(value, key=key, shape=(shape[0], shape[1]))
+
+
+def _square(value: Any, key: str, size: int) -> Any:
+    """``value`` as a list of rows after checking it is ``size x size``."""
+    _check_shape(value, key=key, shape=(size, size))
+    return np.asarray(value, dtype=float).tolist()

@@ -12,11 +12,13 @@ __all__ = [
     "MatchingError",
     "NonFiniteSimulationError",
     "NotLinearInParametersError",
+    "NumericalAccuracyWarning",
     "ReferenceModelError",
     "ScenarioError",
     "SolverError",
     "StructureError",
     "UnmatchedUncertaintyError",
+    "UnreliableSimulationError",
 ]
 
 
@@ -66,6 +68,17 @@ class NonFiniteSimulationError(MRACError, FloatingPointError):
         super().__init__(message)
         self.time = time
         self.signal = signal
+
+
+class UnreliableSimulationError(NonFiniteSimulationError):
+    """A run stayed finite but its numbers are not a solution: RK4's step was outside its
+    stability region for the closed loop along the run (``time``: where it was worst;
+    ``signal``: the loop concerned). Reported like a diverged run."""
+
+
+class NumericalAccuracyWarning(UserWarning):
+    """A result is computed, but less accurately than it looks (for instance a step too long for
+    a fast mode); the message names the setting and a value that would do."""
 
 
 class CertificateError(MRACError, RuntimeError):

@@ -74,8 +74,21 @@ class CertificateSet:
 
     @property
     def pe_verified(self) -> bool:
-        """The regressor was persistently exciting over the run."""
-        return self.excitation.persistently_exciting
+        """The PE certificate verified: the regressor was persistently exciting over the run
+        *and* the independent cross-check agreed (not only the eigenvalue computation)."""
+        return self.excitation.verified
+
+    def failures(self, *, require_pe: bool = False) -> list[str]:
+        """Titles of the certificates that count and did not verify (empty: all verified).
+
+        Lyapunov, LMI and decrease always count; persistent excitation counts with
+        ``require_pe`` (it is a property of the command signal, not of the design's stability).
+        This is the exit-code rule of ``mrac-analysis certify``: 0 exactly when this is empty.
+        """
+        counted = [self.lyapunov, self.lmi, self.decrease]
+        if require_pe:
+            counted.append(self.excitation)
+        return [c.title for c in counted if not c.verified]
 
     def structure_dict(self) -> dict[str, Any]:
         """The structure analysis as JSON-ready values (expressions as sympy-parsable strings)."""
@@ -116,6 +129,7 @@ class CertificateSet:
                 "pe": pe,
                 "lyapunov_decrease": self.decrease.to_dict(),
                 "stability_verified": self.stability_verified,
+                "decrease_verified": self.decrease.verified,
                 "persistently_exciting": self.pe_verified,
             }
         )
@@ -135,9 +149,10 @@ class CertificateSet:
             "",
         ]
         verdict = "VERIFIED" if self.stability_verified else "NOT VERIFIED"
+        decrease = "VERIFIED" if self.decrease.verified else "NOT VERIFIED"
         parts.append(
-            f"stability certificates: {verdict}; persistent excitation: "
-            f"{'yes' if self.pe_verified else 'no'}"
+            f"stability certificates: {verdict}; decrease along the run: {decrease}; "
+            f"persistent excitation: {'yes' if self.pe_verified else 'no'}"
         )
         return "\n".join(parts)
 

@@ -17,6 +17,7 @@ import sympy
 
 from .._typing import ArrayLike, Float1D, Float2D
 from ..exceptions import CertificateError
+from ..validation import as_positive_definite
 from .base import Certificate
 
 __all__ = ["LyapunovCertificate", "exact_lyapunov", "lyapunov_certificate"]
@@ -31,8 +32,9 @@ _MAX_DENOMINATOR = 10**6
 class LyapunovCertificate(Certificate):
     """``P = P^T > 0`` solving ``Am^T P + P Am = -Q``.
 
-    ``margin`` is the smallest eigenvalue of ``P`` minus the numerical resolution used; the
-    residual is relative: ``||Am^T P + P Am + Q||_F / ||Q||_F``.
+    ``margin`` is the smallest eigenvalue of ``P`` minus an a-posteriori bound on the error of
+    ``P`` (``||R||_2 ||P||_2 / lambda_min(Q)`` with ``R`` the residual and the rounding of
+    computing it); the residual is relative: ``||Am^T P + P Am + Q||_F / ||Q||_F``.
     """
 
     P: Float2D
@@ -149,7 +151,7 @@ def lyapunov_certificate(
         Hurwitz reference-model matrix.
     Q : array_like, shape (n, n)
         Symmetric positive-definite weight (symmetrised here if asymmetric at rounding level,
-        as ``control.lyap`` rejects a ``Q`` asymmetric by 1e-15).
+        relative 1e-12, as ``control.lyap`` rejects a ``Q`` asymmetric by 1e-15).
     notes : tuple of str
         Notes carried into the certificate (for instance from scenario validation).
     exact : bool
@@ -158,8 +160,17 @@ def lyapunov_certificate(
     Returns
     -------
     LyapunovCertificate
-        ``verified`` when the relative residual is below ``1e-9``, ``P`` is symmetric and its
-        smallest eigenvalue exceeds the numerical resolution ``n * eps * ||P||_2 * cond``.
+        ``verified`` when ``Am`` is Hurwitz with a margin above numerical resolution, the
+        relative residual is below ``1e-9``, ``P`` is symmetric and its smallest eigenvalue
+        exceeds the bound on its error.
+
+    Raises
+    ------
+    ScenarioError
+        If ``Q`` is not symmetric (beyond rounding) or not positive definite; the message names
+        ``Q`` and its smallest eigenvalue.
+    CertificateError
+        If the shapes do not fit or ``control.lyap`` fails.
     """
     import control  # lazy: about a second to import
 
@@ -170,10 +181,11 @@ def lyapunov_certificate(
             f"lyapunov: Am must be square and Q the same shape; got Am {A.shape}, Q {Qm.shape}"
         )
     all_notes = list(notes)
-    asym_q = float(np.abs(Qm - Qm.T).max())
-    if asym_q > 0:
-        Qm = 0.5 * (Qm + Qm.T)
-        all_notes.append(f"Q asymmetric by {asym_q:.1e}; symmetrised before control.lyap")
+    # Q must be a Lyapunov weight: with an indefinite Q, V = e^T P e has Vdot = -e^T Q e > 0
+    # along some direction, whatever P is (lesson section 5).
+    Qm, note = as_positive_definite(Qm, key="Q", size=A.shape[0], allow_diagonal=False)
+    if note:
+        all_notes.append(note + " before control.lyap")
     try:
         P = np.asarray(control.lyap(A.T, Qm), dtype=float)
     except Exception as exc:  # control raises several types (ValueError, LinAlgError, ...)
@@ -186,20 +198,36 @@ def lyapunov_certificate(
     residual = float(np.linalg.norm(residual_matrix)) / max(float(np.linalg.norm(Qm)), 1e-300)
     eigenvalues = np.linalg.eigvalsh(P)
     n = A.shape[0]
+    eps = float(np.finfo(float).eps)
     norm_p = float(np.abs(eigenvalues).max())
+    norm_a = float(np.linalg.norm(A, 2))
+    norm_r = float(np.linalg.norm(residual_matrix, 2))
+    q_min = float(np.linalg.eigvalsh(Qm)[0])
     condition = float(norm_p / eigenvalues[0]) if eigenvalues[0] > 0 else float("inf")
     eig_a = np.linalg.eigvals(A)
     _, vectors = np.linalg.eig(A)
     cond_vectors = float(np.linalg.cond(vectors))
-    resolution = n * np.finfo(float).eps * norm_p * max(1.0, min(cond_vectors, 1e16))
+    # A posteriori bound on ||P - P_exact||_2, finite for defective Am: the error D solves
+    # Am^T D + D Am = -R (R the residual, plus the rounding of computing it), and for Hurwitz Am
+    # the Lyapunov operator is monotone, so |D| <= ||R|| P_I <= ||R|| P / lambda_min(Q) with P_I
+    # the solution for Q = I.
+    residual_bound = norm_r + n * eps * (2.0 * norm_a * norm_p + float(np.linalg.norm(Qm, 2)))
+    resolution = residual_bound * norm_p / q_min
     margin = float(eigenvalues[0] - resolution)
     hurwitz = bool(np.all(eig_a.real < 0))
     if not hurwitz:
         all_notes.append("Am is not Hurwitz: no positive-definite P exists")
-    # The sign of an eigenvalue closer to the axis than this is not robust to rounding of the
-    # data (eigenvalue error ~ u ||Am|| cond(V), up to sqrt(u) ||Am|| for defective matrices).
-    norm_a = float(np.linalg.norm(A, 2))
-    eig_resolution = norm_a * max(np.finfo(float).eps * cond_vectors, np.sqrt(np.finfo(float).eps))
+    # Is Am's stability robust to the rounding of its entries (||E|| <= n eps ||Am||)? P itself
+    # says so when Am^T P + P Am + Q = R gives (Am+E)^T P + P (Am+E) <= -(lambda_min(Q) - ||R||
+    # - 2 ||P|| ||E||) I < 0: no eigenvector condition number, which is infinite for a defective
+    # Am (a double pole). Only without that proof does Bauer-Fike's u ||Am|| cond(V) count.
+    # The floor sqrt(u) ||Am|| (commit e845205) stays: an eigenvalue that close to the axis is
+    # not claimed whatever the proof, as a Jordan block's eigenvalues move by ~sqrt(u) ||Am||.
+    robust_by_P = (
+        hurwitz and eigenvalues[0] > 0 and (q_min - norm_r - 2.0 * norm_p * n * eps * norm_a > 0)
+    )
+    sensitivity = 0.0 if robust_by_P else eps * cond_vectors
+    eig_resolution = norm_a * max(sensitivity, np.sqrt(eps))
     stability_margin = float(-eig_a.real.max())
     if hurwitz and stability_margin <= eig_resolution:
         all_notes.append(

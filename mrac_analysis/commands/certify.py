@@ -18,8 +18,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "certify",
         help="structure, Lyapunov P, LMI, PE and decrease certificates",
-        description="Exit 0 when the stability certificates verify (and PE with "
-        "--require-pe), 1 when one fails, 2 for bad input.",
+        description="Exit 0 exactly when every certificate that counts verified: Lyapunov, "
+        "LMI and decrease, and persistent excitation with --require-pe; 1 when one did not "
+        "(or the nominal run diverged), 2 for bad input.",
     )
     add_scenario_argument(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
@@ -38,7 +39,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--require-pe",
         action="store_true",
-        help="exit 1 unless the regressor is persistently exciting",
+        help="exit 1 unless the PE certificate verified (persistently exciting and confirmed "
+        "by the cross-check)",
     )
     p.set_defaults(handler=run)
 
@@ -52,12 +54,25 @@ def run(args: argparse.Namespace) -> int:
         result = certify(design, solver=args.solver, pe_window=args.pe_window)
     except NonFiniteSimulationError as error:
         return _without_run(design, args, error)
+    failed = result.failures(require_pe=args.require_pe)
     if args.json:
-        print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
+        document = result.to_dict()
+        document["failed"] = failed
+        print(json.dumps(document, indent=2, allow_nan=False))
     else:
         print(result)
-    ok = result.stability_verified and (result.pe_verified or not args.require_pe)
-    return 0 if ok else 1
+        print(_verdict(failed, pe_counted=args.require_pe, pe_verified=result.pe_verified))
+    return 1 if failed else 0
+
+
+def _verdict(failed: list[str], *, pe_counted: bool, pe_verified: bool) -> str:
+    """The line that states the exit code's reason."""
+    if failed:
+        return f"certify: NOT VERIFIED: {', '.join(failed)} (exit 1)"
+    text = "certify: every certificate that counts is VERIFIED (exit 0)"
+    if not pe_counted and not pe_verified:
+        text += "; the PE certificate is not verified and does not count without --require-pe"
+    return text
 
 
 def _without_run(design: Design, args: argparse.Namespace, error: NonFiniteSimulationError) -> int:

@@ -8,6 +8,7 @@ final state and finiteness status. Both execute the same compiled closed loop.
 from __future__ import annotations
 
 import threading
+import warnings
 import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -19,8 +20,14 @@ import numpy.typing as npt
 
 from .._typing import Float1D, Float2D
 from ..design import Design
-from ..exceptions import NonFiniteSimulationError
+from ..exceptions import (
+    NonFiniteSimulationError,
+    NumericalAccuracyWarning,
+    ScenarioError,
+    UnreliableSimulationError,
+)
 from ..laws import law_from_options
+from ..stepsize import adaptation_messages, check_adaptation_step
 from ..validation import as_number, as_positive_definite, as_vector
 from .codegen import KernelSource, KernelStructure, kernel_module_source, load_kernel
 from .metrics import RunMetrics, metrics_from_kernel
@@ -33,6 +40,8 @@ __all__ = [
     "RawRun",
     "batch_metrics",
     "batch_status",
+    "check_inputs",
+    "check_run_step",
     "check_structure",
     "edited_inputs",
     "kernel_for",
@@ -54,6 +63,7 @@ Float3D = npt.NDArray[np.float64]
 Int2D = npt.NDArray[np.int64]
 
 _SATURATION = {"clip": 0, "freeze": 1, "hedge": 2}
+_MAX_INT64 = 2**63 - 1
 _METHOD = {"rk4": 0, "sampled": 1}
 _P_CACHE: weakref.WeakKeyDictionary[Design, Float2D] = weakref.WeakKeyDictionary()
 _SOURCES: dict[tuple[str, str, KernelStructure], KernelSource] = {}
@@ -110,6 +120,98 @@ def check_structure(kernel: ModuleType, inputs: KernelInputs | BatchInputs) -> N
     given = _inputs_structure(inputs)
     if given != compiled:
         raise ValueError(f"inputs have {given}, the kernel was compiled for {compiled}")
+
+
+def _check_array(name: str, value: Any, shape: tuple[int, ...], *, limit: bool = False) -> None:
+    """The compiled kernel indexes without bounds checks: an argument must be exactly this."""
+    if not isinstance(value, np.ndarray):
+        raise ScenarioError(
+            f"kernel input {name}: expected a float64 array of shape {shape}, got "
+            f"{type(value).__name__}"
+        )
+    if value.shape != shape:
+        raise ScenarioError(f"kernel input {name}: expected shape {shape}, got shape {value.shape}")
+    if value.dtype != np.float64:
+        raise ScenarioError(
+            f"kernel input {name}: expected dtype float64, got {value.dtype} (shape {shape})"
+        )
+    if not value.flags.c_contiguous:
+        raise ScenarioError(f"kernel input {name}: must be C-contiguous (shape {shape})")
+    # An actuator limit may be inf (none) but must be > 0; everything else is finite.
+    bad = (np.isnan(value) | (value <= 0)) if limit else ~np.isfinite(value)
+    if np.any(bad):
+        first = tuple(int(i) for i in np.argwhere(bad)[0])
+        what = "NaN or <= 0" if limit else "non-finite"
+        raise ScenarioError(f"kernel input {name}: {what} entry at index {first}")
+
+
+def _check_whole(name: str, value: Any, lowest: int) -> None:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ScenarioError(f"kernel input {name}: expected a whole number, got {value!r}")
+    if not lowest <= int(value) <= _MAX_INT64:
+        raise ScenarioError(f"kernel input {name}: expected {lowest} <= {name}, got {value!r}")
+
+
+def _check_real(name: str, value: Any, *, positive: bool = False, infinite: bool = False) -> None:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (float, int, np.number)):
+        raise ScenarioError(f"kernel input {name}: expected a number, got {value!r}")
+    number = float(value)
+    if np.isnan(number) or (np.isinf(number) and not infinite):
+        raise ScenarioError(f"kernel input {name}: expected a finite number, got {value!r}")
+    if positive and number <= 0:
+        raise ScenarioError(f"kernel input {name}: must be > 0, got {value!r}")
+
+
+def check_inputs(
+    kernel: ModuleType, inputs: KernelInputs | BatchInputs, *, law_params_size: int | None = None
+) -> None:
+    """The one check between Python and the compiled kernel, for single runs and batches.
+
+    The kernel reads its arrays without bounds checks (numba), so an array of the wrong shape
+    reads or writes past its end and corrupts memory. Every argument is checked against the
+    kernel's ``N_STATES`` and ``N_PARAMS``: shape, dtype float64, C order, finite entries; the
+    scalars for type and range; the structure for what was compiled in (:func:`check_structure`).
+    ``law_params_size`` (the design's packed law options, where the caller knows the design)
+    fixes the length of ``law_params``.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the argument, the expected and the received shape or value.
+    ValueError
+        For a structure other than the kernel's.
+    """
+    check_structure(kernel, inputs)
+    n, p = int(kernel.N_STATES), int(kernel.N_PARAMS)
+    m = 2 * n + p
+    _check_real("dt", inputs.dt, positive=True)
+    _check_whole("n_steps", inputs.n_steps, 0)
+    _check_whole("sample_ratio", inputs.sample_ratio, 1)
+    if isinstance(inputs, KernelInputs):
+        _check_whole("record_every", inputs.record_every, 1)
+        lead: tuple[int, ...] = ()
+        _check_real("kr", inputs.kr)
+        _check_real("limit", inputs.limit, positive=True, infinite=True)
+    else:
+        lead = (int(np.shape(inputs.z0)[0]) if np.ndim(inputs.z0) else -1,)
+        _check_array("kr", inputs.kr, lead)
+        _check_array("limit", inputs.limit, lead, limit=True)
+    size = np.shape(inputs.law_params)[-1:] if law_params_size is None else (law_params_size,)
+    shapes: dict[str, tuple[int, ...]] = {
+        "z0": (m,),
+        "theta": (p,),
+        "kx": (n,),
+        "Am": (n, n),
+        "bm": (n,),
+        "Pb": (n,),
+        "gamma": (p, p),
+        "law_params": tuple(size),
+    }
+    for name, shape in shapes.items():
+        _check_array(name, getattr(inputs, name), lead + shape)
+    _check_array("b", inputs.b, (n,))
+    rows = int(inputs.n_steps) + 1 if inputs.has_noise else int(np.shape(inputs.noise)[0] or 1)
+    _check_array("noise", inputs.noise, (rows, n))
 
 
 def kernel_source_for(design: Design) -> KernelSource:
@@ -196,8 +298,16 @@ def _noise(design: Design) -> tuple[Float2D, bool]:
     return np.ascontiguousarray(noise, dtype=np.float64), True
 
 
+def _own(value: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """A writable C-ordered float64 copy: a design's arrays are read-only, which numba compiles
+    as a type of its own (a second kernel signature), and the kernel must never hold them."""
+    return np.array(value, dtype=np.float64, order="C", copy=True)
+
+
 def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInputs:
-    """Pack a design's numbers for the kernel (``theta`` overrides the true parameters)."""
+    """Pack a design's numbers for the kernel (``theta`` overrides the true parameters).
+
+    The arrays are the kernel's own writable copies (see :func:`check_inputs`)."""
     plant = design.plant
     p = plant.n_parameters
     settings = design.simulation
@@ -214,13 +324,13 @@ def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInpu
         sample_ratio=int(settings.sample_ratio),
         z0=z0,
         theta=np.array(plant.theta if theta is None else theta, dtype=np.float64).reshape(p),
-        kx=np.ascontiguousarray(design.gains.kx, dtype=np.float64),
+        kx=_own(design.gains.kx),
         kr=float(design.gains.kr),
-        Am=np.ascontiguousarray(design.reference.Am, dtype=np.float64),
-        bm=np.ascontiguousarray(design.reference.bm, dtype=np.float64),
-        b=np.ascontiguousarray(plant.b, dtype=np.float64),
+        Am=_own(design.reference.Am),
+        bm=_own(design.reference.bm),
+        b=_own(plant.b),
         Pb=np.ascontiguousarray(P @ plant.b, dtype=np.float64),
-        gamma=np.ascontiguousarray(design.gamma, dtype=np.float64),
+        gamma=_own(design.gamma),
         law_params=np.ascontiguousarray(design.law.pack(p), dtype=np.float64),
         limit=float(np.inf if design.actuator.limit is None else design.actuator.limit),
         saturation=_SATURATION[design.actuator.mode],
@@ -291,7 +401,7 @@ def edited_inputs(
         inputs,
         z0=z0,
         theta=theta,
-        gamma=np.ascontiguousarray(gamma, dtype=np.float64),
+        gamma=_own(gamma),
         law_params=np.ascontiguousarray(law.pack(p), dtype=np.float64),
         limit=float(limit),
     )
@@ -330,12 +440,16 @@ def run_raw(design: Design, inputs: KernelInputs | None = None) -> RawRun:
     args = kernel_inputs(design) if inputs is None else inputs
     if args.law != design.law.name:
         raise ValueError(f"inputs are for law {args.law!r}, the design uses {design.law.name!r}")
-    return run_kernel(kernel_for(design), args)
+    size = int(design.law.pack(design.plant.n_parameters).shape[0])
+    return run_kernel(kernel_for(design), args, law_params_size=size)
 
 
-def run_kernel(kernel: ModuleType, args: KernelInputs) -> RawRun:
-    """Call ``kernel.run`` with ``args`` into freshly allocated record buffers."""
-    check_structure(kernel, args)
+def run_kernel(
+    kernel: ModuleType, args: KernelInputs, *, law_params_size: int | None = None
+) -> RawRun:
+    """Call ``kernel.run`` with ``args`` (checked by :func:`check_inputs`) into freshly
+    allocated record buffers."""
+    check_inputs(kernel, args, law_params_size=law_params_size)
     every = args.record_every
     n_rec = args.n_steps // every + 1 + (1 if args.n_steps % every else 0)
     m = args.z0.shape[0]
@@ -401,7 +515,49 @@ def simulate(design: Design) -> Trajectory:
     raw = run_raw(design)
     if not raw.ok:
         raise nonfinite_error(design, raw)
-    return trajectory_from_raw(design, raw)
+    trajectory = trajectory_from_raw(design, raw)
+    check_run_step(design, trajectory)
+    return trajectory
+
+
+def check_run_step(design: Design, trajectory: Trajectory) -> None:
+    """RK4's step against the adaptation loop along a finished run (:mod:`~mrac_analysis.stepsize`).
+
+    Raises
+    ------
+    UnreliableSimulationError
+        When ``simulation.dt`` was outside RK4's stability region for the loop linearised at
+        the largest ``phi^T Gamma phi`` of the run: its numbers are not a solution.
+
+    Warns
+    -----
+    NumericalAccuracyWarning
+        When it was stable but inaccurate.
+    """
+    if design.simulation.method != "rk4":
+        return  # the sampled estimator is the modelled discrete controller (stepsize docstring)
+    settings = design.simulation
+    step = check_adaptation_step(
+        design.reference.Am,
+        design.plant.b,
+        kernel_lyapunov_matrix(design) @ design.plant.b,
+        design.gamma,
+        trajectory.t,
+        trajectory.phi,
+        settings.dt,
+        settings.t_final,
+    )
+    if step is None:
+        return
+    refusal, warning = adaptation_messages(step, settings.dt)
+    if refusal is not None:
+        raise UnreliableSimulationError(
+            f"{design.name}: the run is not a solution: {refusal}",
+            time=step.time,
+            signal="adaptation loop",
+        )
+    if warning is not None:
+        warnings.warn(f"{design.name}: {warning}", NumericalAccuracyWarning, stacklevel=3)
 
 
 def trajectory_from_raw(design: Design, raw: RawRun) -> Trajectory:
@@ -585,9 +741,10 @@ def run_batch(
         False runs on the calling thread without numba's threading layer
         (``kernel.run_many``), for callers that are parallel themselves (Dask worker threads).
 
-    Results do not depend on ``threads`` or ``parallel``.
+    Results do not depend on ``threads`` or ``parallel``. ``batch`` is checked by
+    :func:`check_inputs`.
     """
-    check_structure(kernel, batch)
+    check_inputs(kernel, batch)
     count, m = batch.z0.shape
     final = np.empty((count, m))
     metrics = np.zeros((count, kernel.N_METRICS))
