@@ -53,9 +53,14 @@ def test_problem_5_is_not_persistently_exciting(zero_command):
 
 def test_decrease_check_catches_a_wrong_sign_law(lesson):
     """thetahat_dot = -Gamma phi e^T P b breaks the cancellation: V must be seen to rise."""
+    from mrac_analysis.simulation.run import kernel_inputs, run_raw, trajectory_from_raw
+
     short = design_with(lesson, {"simulation.t_final": 5.0})  # it diverges after ~12 s
-    wrong = dataclasses.replace(short, gamma=-short.gamma)
-    run = ma.simulate(wrong)
+    # A design refuses a Gamma that is not positive definite; the kernel runs any finite one.
+    inputs = kernel_inputs(short)
+    run = trajectory_from_raw(
+        short, run_raw(short, dataclasses.replace(inputs, gamma=-inputs.gamma))
+    )
     tt = run.theta_hat - lesson.plant.theta
     V = np.einsum("ki,ij,kj->k", run.e, lesson.P, run.e) + np.einsum(
         "ki,ij,kj->k", tt, np.linalg.inv(lesson.gamma), tt

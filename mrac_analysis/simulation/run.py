@@ -27,7 +27,7 @@ from ..exceptions import (
     UnreliableSimulationError,
 )
 from ..laws import law_from_options
-from ..stepsize import adaptation_messages, check_adaptation_step
+from ..stepsize import adaptation_messages, check_adaptation_step, check_modes
 from ..validation import as_number, as_positive_definite, as_vector
 from .codegen import KernelSource, KernelStructure, kernel_module_source, load_kernel
 from .metrics import RunMetrics, metrics_from_kernel
@@ -548,6 +548,10 @@ def check_run_step(design: Design, trajectory: Trajectory) -> None:
         settings.t_final,
     )
     if step is None:
+        return
+    # Am's own modes are in the loop matrix too; they were judged when the design was built.
+    reference = check_modes(np.linalg.eigvals(design.reference.Am), settings.dt, settings.t_final)
+    if step.check.stable and step.check.error <= 2.0 * max(c.error for c in reference):
         return
     refusal, warning = adaptation_messages(step, settings.dt)
     if refusal is not None:
