@@ -26,6 +26,7 @@ reference model (integrated by RK4 at ``dt``) is checked.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass
@@ -57,7 +58,7 @@ shows and far below the tracking errors the lesson discusses; above it the mode'
 (or, for the lightly damped adaptation loop, its phase over the run) is visibly wrong. The
 lesson's modes are at 1e-13 and below; ``Gamma = 1e6`` at dt = 1 ms reaches about 0.1."""
 
-_SCAN = np.linspace(0.0, 4.0, 4001)[1:]
+_SCAN = np.linspace(0.0, 4.0, 401)[1:]
 """Ray lengths scanned for the first exit from the stability region (it lies within 2.85)."""
 
 
@@ -66,6 +67,7 @@ def rk4_growth(z: complex | np.ndarray) -> complex | np.ndarray:
     return 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))
 
 
+@functools.lru_cache(maxsize=1024)
 def stability_limit(direction: complex) -> float:
     """Largest ``s`` with ``|R(s d)| <= 1`` for all ``0 <= s' <= s``, ``d = lambda / |lambda|``.
 
@@ -257,18 +259,20 @@ def check_adaptation_step(
     an unstable or inaccurate one means for its result.
     """
     with np.errstate(all="ignore"):  # a run near overflow: g = inf is past any step limit
-        g = np.einsum("ki,ij,kj->k", phi, gamma, phi)
-        g = np.nan_to_num(g, nan=np.finfo(float).max, posinf=np.finfo(float).max)
-        if g.size == 0:
+        if phi.size == 0:
             return None
-        k = int(np.argmax(g))
-        if g[k] <= 0:
+        g = ((phi @ gamma) * phi) @ np.ones(phi.shape[1])
+        k = int(np.argmax(g))  # the first NaN if there is one
+        g_max = float(g[k])
+        if not math.isfinite(g_max):
+            g_max = float(np.finfo(float).max)
+        if g_max <= 0:
             return None
-        J = adaptation_loop_matrix(np.asarray(Am, dtype=float), b, Pb, float(g[k]))
+        J = adaptation_loop_matrix(np.asarray(Am, dtype=float), b, Pb, g_max)
         checks = check_modes(np.linalg.eigvals(J), dt, t_final)
     unstable = [c for c in checks if not c.stable]
     worst = unstable[0] if unstable else max(checks, key=lambda c: c.error)
-    return AdaptationStep(check=worst, g=float(g[k]), time=float(t[k]))
+    return AdaptationStep(check=worst, g=g_max, time=float(t[k]))
 
 
 def adaptation_messages(step: AdaptationStep, dt: float) -> tuple[str | None, str | None]:
