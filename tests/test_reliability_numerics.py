@@ -444,3 +444,37 @@ def test_pe_found_but_not_confirmed_is_not_pe(lesson_set):
     assert not unconfirmed.pe_verified
     assert unconfirmed.failures(require_pe=True) == [lesson_set.excitation.title]
     assert "persistent excitation: no" in str(unconfirmed)
+
+
+def test_a_state_whose_squares_overflow_has_diverged(tmp_path, capsys):
+    """huge_but_finite.toml's class: x' = 30 x + ... with the control clipped at 1e-9 grows like
+    exp(30 t); x stays finite (1e260 at 20 s) but |e|^2 overflows once |e| > ~1.3e154, i.e.
+    near t = ln(1.3e154) / 30 = 11.83 s. Before: exit 0, 'Final tracking-error norm: inf'."""
+    text = """
+name = "overflow"
+[plant]
+states = ["x1"]
+parameters = { theta1 = 1.0 }
+equations = ["30*x1 + theta1*sin(x1) + u"]
+initial_state = [1.0]
+[reference_model]
+A = [[-1]]
+B = [1]
+[command]
+r = "sin(t)"
+[adaptation]
+gamma = [1]
+[simulation]
+dt = 0.001
+t_final = 20.0
+[actuator]
+limit = 1e-9
+"""
+    path = tmp_path / "overflow.toml"
+    path.write_text(text)
+    assert main(["simulate", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert "left the float range" in err
+    time = float(err.split("at t = ")[1].split(" s")[0])
+    # exp(30 t) from x(0) = 1 (the -1 reference and the 1e-9 control do not matter at 1e154).
+    assert time == pytest.approx(np.log(np.sqrt(np.finfo(float).max)) / 30, abs=0.02)

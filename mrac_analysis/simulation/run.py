@@ -515,9 +515,32 @@ def simulate(design: Design) -> Trajectory:
     raw = run_raw(design)
     if not raw.ok:
         raise nonfinite_error(design, raw)
-    trajectory = trajectory_from_raw(design, raw)
+    with np.errstate(over="ignore", invalid="ignore"):  # reported just below, by name
+        trajectory = trajectory_from_raw(design, raw)
     check_run_step(design, trajectory)
+    _check_range(design, trajectory)
     return trajectory
+
+
+def _check_range(design: Design, trajectory: Trajectory) -> None:
+    """A finite state whose squares overflow (|e| beyond ~1e154) has diverged as surely as an
+    infinite one: its metrics and V are inf. Reported as such, with the time it happened."""
+    metrics = trajectory.metrics()
+    if all(np.isfinite(value) for value in metrics.to_dict().values()):
+        return
+    with np.errstate(over="ignore", invalid="ignore"):
+        squares = np.sum(trajectory.e * trajectory.e, axis=1) + np.sum(
+            trajectory.theta_hat * trajectory.theta_hat, axis=1
+        )
+    bad = np.nonzero(~np.isfinite(squares))[0]
+    time = float(trajectory.t[bad[0]] if bad.size else trajectory.t[-1])
+    raise NonFiniteSimulationError(
+        f"{design.name}: the simulation left the float range at t = {time:.6g} s: the state is "
+        "finite but its squares (|e|^2, |thetahat|^2 in V and the metrics) overflow; the loop "
+        "diverged. Reduce dt or the adaptation gain, or use a robust adaptive law",
+        time=time,
+        signal="|e|^2",
+    )
 
 
 def check_run_step(design: Design, trajectory: Trajectory) -> None:
