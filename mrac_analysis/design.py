@@ -23,7 +23,7 @@ from .laws import AdaptiveLaw
 from .reference import IdealGains, ReferenceModel
 from .stepsize import check_reference_step
 from .structure import MatchedPlant, exact_number
-from .validation import as_matrix, as_positive_definite, as_vector
+from .validation import as_matrix, as_number, as_positive_definite, as_vector
 
 if TYPE_CHECKING:
     from .certificates.lyapunov import LyapunovCertificate
@@ -222,6 +222,12 @@ class Design:
         set_field(self, "reference", _frozen_fields(self.reference, ("Am", "bm", "initial_state")))
         set_field(self, "gains", _frozen_fields(self.gains, ("kx",)))
         settings = self.simulation
+        as_number(settings.dt, key="simulation.dt", positive=True)
+        as_number(settings.t_final, key="simulation.t_final", positive=True)
+        if settings.method not in ("rk4", "sampled"):
+            raise ScenarioError(
+                f"simulation.method: must be 'rk4' or 'sampled', got {settings.method!r}"
+            )
         check_reference_step(self.reference.Am, settings.dt, settings.t_final)
 
     @property

@@ -137,6 +137,21 @@ def test_batch_inputs_are_checked_by_the_same_validator(short):
     assert ok.ok(0) and ok.ok(1)
 
 
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"dt": -1e-3}, "simulation.dt: must be > 0"),
+        ({"dt": float("nan")}, "simulation.dt: expected a finite number"),
+        ({"t_final": 0.0}, "simulation.t_final: must be > 0"),
+        ({"method": "euler"}, "simulation.method: must be 'rk4' or 'sampled'"),
+    ],
+)
+def test_replaced_simulation_settings_are_checked(short, changes, message):
+    settings = dataclasses.replace(short.simulation, **changes)
+    with pytest.raises(ScenarioError, match=message):
+        dataclasses.replace(short, simulation=settings)
+
+
 def test_a_valid_replace_still_simulates(short):
     """dataclasses.replace with arrays of the right shape is the API's way to vary a design."""
     moved = dataclasses.replace(short, initial_state=np.array([0.5, 0.0]))
