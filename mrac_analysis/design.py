@@ -213,14 +213,9 @@ class Design:
             raise ScenarioError(f"gains.kr: expected a finite number, got {self.gains.kr!r}")
         gamma, _ = as_positive_definite(_square(self.gamma, "gamma", p), key="gamma", size=p)
         Q, _ = as_positive_definite(_square(self.Q, "Q", n), key="Q", size=n, allow_diagonal=False)
-        set_field = object.__setattr__
-        set_field(self, "gamma", frozen_array(gamma))
-        set_field(self, "Q", frozen_array(Q))
-        set_field(self, "initial_state", frozen_array(self.initial_state))
-        set_field(self, "initial_estimate", frozen_array(self.initial_estimate))
-        set_field(self, "plant", _frozen_fields(self.plant, ("A", "b", "theta")))
-        set_field(self, "reference", _frozen_fields(self.reference, ("Am", "bm", "initial_state")))
-        set_field(self, "gains", _frozen_fields(self.gains, ("kx",)))
+        object.__setattr__(self, "gamma", gamma)
+        object.__setattr__(self, "Q", Q)
+        self._freeze()
         settings = self.simulation
         as_number(settings.dt, key="simulation.dt", positive=True)
         as_number(settings.t_final, key="simulation.t_final", positive=True)
@@ -229,6 +224,20 @@ class Design:
                 f"simulation.method: must be 'rk4' or 'sampled', got {settings.method!r}"
             )
         check_reference_step(self.reference.Am, settings.dt, settings.t_final)
+
+    def _freeze(self) -> None:
+        """Make every array of the design (and of its plant, reference and gains) read-only."""
+        set_field = object.__setattr__
+        for name in ("gamma", "Q", "initial_state", "initial_estimate"):
+            set_field(self, name, frozen_array(getattr(self, name)))
+        set_field(self, "plant", _frozen_fields(self.plant, ("A", "b", "theta")))
+        set_field(self, "reference", _frozen_fields(self.reference, ("Am", "bm", "initial_state")))
+        set_field(self, "gains", _frozen_fields(self.gains, ("kx",)))
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # Unpickled numpy arrays are writable again (a design sent to a sweep's workers).
+        self.__dict__.update(state)
+        self._freeze()
 
     @property
     def structure(self) -> MatchedPlant:

@@ -184,6 +184,15 @@ def test_a_designs_arrays_are_read_only(lesson):
         lesson.gamma[0, 0] = -5.0
 
 
+def test_a_pickled_design_stays_read_only(lesson):
+    import pickle
+
+    copy = pickle.loads(pickle.dumps(lesson))
+    assert not copy.gamma.flags.writeable and not copy.reference.Am.flags.writeable
+    assert not copy.plant.theta.flags.writeable
+    np.testing.assert_array_equal(copy.gamma, lesson.gamma)
+
+
 def test_a_replaced_design_does_not_share_the_callers_array_or_stale_caches(lesson):
     mine = np.diag([2.0, 1.0])
     first = lesson.lyapunov  # cached on lesson
