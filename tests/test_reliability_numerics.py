@@ -460,14 +460,17 @@ def test_all_verified_exits_0_and_json_lists_no_failures(monkeypatch, capsys, le
 
 def test_pe_found_but_not_confirmed_is_not_pe(lesson_set):
     """SCS disagreeing with numpy (require_pe_ignores_unverified_pe.toml): persistently_exciting
-    by the eigenvalues, but the certificate is not verified, so 'PE: no' and --require-pe fails."""
+    by the eigenvalues, but the certificate is not verified, so no 'yes' is printed, it says why,
+    and --require-pe fails."""
     unconfirmed = dataclasses.replace(
         lesson_set, excitation=_failing(lesson_set.excitation, persistently_exciting=True)
     )
     assert isinstance(unconfirmed, CertificateSet)
     assert not unconfirmed.pe_verified
     assert unconfirmed.failures(require_pe=True) == [lesson_set.excitation.title]
-    assert "persistent excitation: no" in str(unconfirmed)
+    text = str(unconfirmed)
+    assert "persistent excitation: not verified (the cross-check disagrees)" in text
+    assert "persistent excitation: yes" not in text
 
 
 def test_a_state_whose_squares_overflow_has_diverged(tmp_path, capsys):

@@ -79,6 +79,17 @@ class CertificateSet:
         *and* the independent cross-check agreed (not only the eigenvalue computation)."""
         return self.excitation.verified
 
+    @property
+    def pe_status(self) -> str:
+        """The PE verdict in words: ``yes`` only when verified; ``no`` when the data is not shown
+        to be persistently exciting; ``not verified`` when the eigenvalue computation found PE
+        but the independent cross-check did not agree (so no claim is made either way)."""
+        if self.excitation.verified:
+            return "yes"
+        if self.excitation.persistently_exciting:
+            return "not verified (the cross-check disagrees)"
+        return "no"
+
     def failures(self, *, require_pe: bool = False) -> list[str]:
         """Titles of the certificates that count and did not verify (empty: all verified).
 
@@ -153,7 +164,7 @@ class CertificateSet:
         decrease = "VERIFIED" if self.decrease.verified else "NOT VERIFIED"
         parts.append(
             f"stability certificates: {verdict}; decrease along the run: {decrease}; "
-            f"persistent excitation: {'yes' if self.pe_verified else 'no'}"
+            f"persistent excitation: {self.pe_status}"
         )
         return "\n".join(parts)
 

@@ -454,8 +454,7 @@ def certificates_page(certificates: CertificateSet) -> Figure:
     verdict = "stability VERIFIED" if certificates.stability_verified else "stability NOT VERIFIED"
     fig = _page(
         "certificates",
-        f"{verdict}; persistent excitation along the nominal run: "
-        f"{'yes' if certificates.pe_verified else 'no'}",
+        f"{verdict}; persistent excitation along the nominal run: {certificates.pe_status}",
     )
     exact = (
         "not available"
