@@ -14,6 +14,7 @@ nav:
   - The lesson report: report.md
   - Performance: performance.md
   - Command line: cli.md
+  - Limits and guarantees: limits.md
   - Architecture: architecture.md
   - API reference: api.md
 markdown_extensions:

@@ -140,6 +140,14 @@ class Actuator:
 class Design:
     """Everything one simulation needs, validated.
 
+    Every array of a design (its own and those of ``plant``, ``reference`` and ``gains``) is a
+    read-only copy checked for shape and finiteness when the design is built, also by
+    :func:`dataclasses.replace`: an in-place edit cannot desynchronise the cached certificates
+    or reach the compiled kernel. ``gamma`` and ``Q`` must be symmetric positive definite, and
+    ``simulation.dt`` must lie inside RK4's stability region for the eigenvalues of ``Am``
+    (:func:`~mrac_analysis.stepsize.check_reference_step`, which also warns when it is
+    inaccurate).
+
     Attributes
     ----------
     name, title : str
@@ -164,14 +172,6 @@ class Design:
         and rebuilding is how sweeps vary keys.
     notes : tuple of str
         Remarks from validation (symmetrised matrices, ...).
-
-    Every array of a design (its own and those of ``plant``, ``reference`` and ``gains``) is a
-    read-only copy checked for shape and finiteness when the design is built, also by
-    :func:`dataclasses.replace`: an in-place edit cannot desynchronise the cached certificates
-    or reach the compiled kernel. ``gamma`` and ``Q`` must be symmetric positive definite, and
-    ``simulation.dt`` must lie inside RK4's stability region for the eigenvalues of ``Am``
-    (:func:`~mrac_analysis.stepsize.check_reference_step`, which also warns when it is
-    inaccurate).
 
     Raises
     ------
