@@ -24,6 +24,7 @@ __all__ = [
     "Limits",
     "check_certificate_dimension",
     "check_excitation",
+    "check_model_size",
     "check_run",
     "check_steps",
     "check_sweep",
@@ -70,12 +71,21 @@ class Limits:
         Largest matrix of a semidefinite certificate: the stability LMI's ``n x n`` (states) and
         the persistent-excitation cross-check's ``p x p`` (parameters). Default 32: cvxpy takes
         seconds at 20, a minute at 40, six minutes at 60.
+    max_states : int
+        States of the plant, checked before its structure analysis (sympy's cost grows with the
+        number of equations times the terms and parameters in each; the expressions themselves
+        are bounded by the parser). Default 64.
+    max_parameters : int
+        Unknown parameters of the plant, checked likewise. Default 128: the analysis of a
+        one-state plant with 128 parameters takes about 3 s.
     """
 
     max_steps: int = 100_000_000
     max_memory_gib: float = 4.0
     max_sweep_steps: int = 10_000_000_000
     max_certificate_dimension: int = 32
+    max_states: int = 64
+    max_parameters: int = 128
 
     @property
     def max_memory_bytes(self) -> int:
@@ -88,6 +98,8 @@ KEYS: tuple[str, ...] = (
     "max_memory_gib",
     "max_sweep_steps",
     "max_certificate_dimension",
+    "max_states",
+    "max_parameters",
 )
 """The ``[simulation]`` keys that override :class:`Limits`."""
 
@@ -103,30 +115,28 @@ def _whole(value: Any, *, key: str) -> int:
 
 def limits_from_table(table: Mapping[str, Any]) -> Limits:
     """The limits of a ``[simulation]`` table: defaults, overridden by the keys it sets."""
-    defaults = Limits()
-    key = "simulation.max_memory_gib"
-    return Limits(
-        max_steps=(
-            _whole(table["max_steps"], key="simulation.max_steps")
-            if "max_steps" in table
-            else defaults.max_steps
-        ),
-        max_memory_gib=(
-            as_number(table["max_memory_gib"], key=key, positive=True)
-            if "max_memory_gib" in table
-            else defaults.max_memory_gib
-        ),
-        max_sweep_steps=(
-            _whole(table["max_sweep_steps"], key="simulation.max_sweep_steps")
-            if "max_sweep_steps" in table
-            else defaults.max_sweep_steps
-        ),
-        max_certificate_dimension=(
-            _whole(table["max_certificate_dimension"], key="simulation.max_certificate_dimension")
-            if "max_certificate_dimension" in table
-            else defaults.max_certificate_dimension
-        ),
-    )
+    values: dict[str, Any] = {}
+    for name in KEYS:
+        if name not in table:
+            continue
+        key = f"simulation.{name}"
+        if name == "max_memory_gib":
+            values[name] = as_number(table[name], key=key, positive=True)
+        else:
+            values[name] = _whole(table[name], key=key)
+    return Limits(**values)
+
+
+def check_model_size(n: int, p: int, limits: Limits) -> None:
+    """Refuse a plant of more than ``max_states`` states or ``max_parameters`` parameters,
+    before its structure analysis runs."""
+    for count, what, name in ((n, "states", "max_states"), (p, "parameters", "max_parameters")):
+        limit = getattr(limits, name)
+        if count > limit:
+            raise ScenarioError(
+                f"plant: {count} {what}, more than simulation.{name} = {limit} (the structure "
+                f"analysis grows with the model's size); raise simulation.{name} to analyse it"
+            )
 
 
 def _duration(seconds: float) -> str:

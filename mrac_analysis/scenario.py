@@ -27,7 +27,7 @@ from .expressions import check_identifier, parse_expression
 from .io import read_bounded
 from .laws import LAWS, law_from_options
 from .limits import KEYS as LIMIT_KEYS
-from .limits import check_run, check_steps, limits_from_table
+from .limits import check_model_size, check_run, check_steps, limits_from_table
 from .reference import ReferenceModel, ideal_gains
 from .structure import analyse_structure
 from .validation import (
@@ -289,6 +289,12 @@ def _build(document: Mapping[str, Any]) -> Design:
                 "input and parameters must have distinct names"
             )
         seen[label] = where
+    simulation_t = doc.get("simulation")
+    check_model_size(
+        len(state_names),
+        len(param_values),
+        limits_from_table(simulation_t if isinstance(simulation_t, Mapping) else {}),
+    )
     states = [sympy.Symbol(s, real=True) for s in state_names]
     u = sympy.Symbol(input_name, real=True)
     thetas = {sympy.Symbol(k, real=True): v for k, v in param_values.items()}

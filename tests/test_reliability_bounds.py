@@ -207,6 +207,40 @@ def test_too_many_parameters_for_the_sdp_are_refused_before_simulating():
     assert excitation_certificate(t, phi, window=2.0, use_cvxpy=False).alpha_cvxpy is None
 
 
+def _many_parameters(count: int, simulation_extra: str = "") -> str:
+    names = [f"th{i}" for i in range(count)]
+    terms = " + ".join(f"{n}*sin({i + 1}*x1)" for i, n in enumerate(names))
+    text = SCALAR_P6.replace(
+        "parameters = { a = 0.1, b = 0.1, c = 0.1, d = 0.1, e = 0.1, f = 0.1 }",
+        "parameters = { " + ", ".join(f"{n} = 0.01" for n in names) + " }",
+    )
+    text = text.replace(
+        '"a*sin(x1) + b*cos(x1) + c*tanh(x1) + d*sin(2*x1) + e*cos(2*x1) + f*x1 + u"',
+        f'"{terms} + u"',
+    ).replace("gamma = [1, 1, 1, 1, 1, 1]", "gamma = 1.0")
+    return text.replace("t_final = 10.0", "t_final = 10.0" + simulation_extra)
+
+
+def test_a_plant_too_large_to_analyse_is_refused_before_the_structure_analysis():
+    """pe_memory_bomb_p200.toml spent 23 s in sympy before any limit ran; the plant's size is
+    now checked first (the default limits are 64 states and 128 parameters)."""
+    refused(
+        _many_parameters(200),
+        "plant: 200 parameters, more than simulation.max_parameters = 128",
+    )
+    refused(_many_parameters(129), "129 parameters", "raise simulation.max_parameters")
+    states = [f"x{i}" for i in range(1, 66)]
+    chain = ", ".join(f'"{s}"' for s in states[1:]) + ', "theta1*sin(x1) + u"'
+    text = (
+        f'name = "chain"\n[plant]\nstates = [{", ".join(repr(s) for s in states)}]\n'
+        f"parameters = {{ theta1 = 1.0 }}\nequations = [{chain}]\n"
+    ).replace("'", '"')
+    refused(text, "plant: 65 states, more than simulation.max_states = 64")
+    # A raised limit admits the plant (it is then bounded by the next limits: the SDP's size).
+    design = ma.load_scenario(_many_parameters(129, "\nmax_parameters = 129"))
+    assert design.structure.n_parameters == 129
+
+
 def test_pe_memory_stays_at_two_cumulative_sums():
     """N = 20001, p = 16: the two sums are 2 N p^2 8 = 82 MB; the old code held about seven
     (N, p, p) arrays at once (290 MB). Allow the sums, phi and 64 MiB of batches."""
