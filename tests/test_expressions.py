@@ -9,6 +9,7 @@ import re
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 import sympy
@@ -392,7 +393,6 @@ POINTS = [
 
 
 def _compile(source: str) -> object:
-    numba = pytest.importorskip("numba")
     namespace: dict[str, object] = {"math": math}
     # The printed text comes from our printer over a checked sympy tree, never from a user.
     exec(f"def f(x, theta, t, u):\n    return {source}\n", namespace)

@@ -64,7 +64,7 @@ VALID_KEYS = sorted({key for keys in _TABLES.values() for key in keys} | set(LAW
 
 # --- watching for execution -----------------------------------------------------------------
 
-_WATCH: dict[str, Any] = {"on": False, "events": []}
+_WATCH: dict[str, Any] = {"on": False, "installed": False, "events": []}
 _SUSPICIOUS = ("os.system", "subprocess.Popen", "os.exec", "os.spawn", "os.posix_spawn", "os.fork")
 _SYMPY_DIRECTORY = str(Path(sympy.__file__).parent)
 _SYMPY_PARSER = str(Path(sympy.parsing.sympy_parser.__file__))
@@ -92,9 +92,6 @@ def _audit(event: str, args: tuple[Any, ...]) -> None:
         _WATCH["events"].append((event, repr(args)[:80], ""))
 
 
-sys.addaudithook(_audit)
-
-
 def _sympy_internal(event: tuple[str, str, str]) -> bool:
     """Strings sympy compiles for itself, which never hold scenario text.
 
@@ -115,6 +112,11 @@ def _sympy_internal(event: tuple[str, str, str]) -> bool:
 
 @contextlib.contextmanager
 def watched() -> Iterator[None]:
+    # Audit hooks cannot be removed: install it on first use only (not at import, so that a run
+    # that never watches has none), and it stays a no-op while ``_WATCH["on"]`` is False.
+    if not _WATCH["installed"]:
+        sys.addaudithook(_audit)
+        _WATCH["installed"] = True
     _WATCH["events"] = []
     _WATCH["on"] = True
     try:

@@ -34,8 +34,6 @@ from mrac_analysis.report import (
 from mrac_analysis.report import build as build_module
 from mrac_analysis.scenario import design_with, scenario_text
 
-pypdf = pytest.importorskip("pypdf")
-
 SHORT = 10.0
 ISSUE_COLUMNS = (
     "experiment",
@@ -94,8 +92,13 @@ def report(
     return build_report(short_design, out, experiments=config)
 
 
+def _pypdf() -> Any:
+    """The optional ``pypdf``, or a skip of only the test that reads a PDF's text."""
+    return pytest.importorskip("pypdf")
+
+
 def _pdf_text(path: Path) -> list[str]:
-    reader = pypdf.PdfReader(str(path))
+    reader = _pypdf().PdfReader(str(path))
     return [page.extract_text() or "" for page in reader.pages]
 
 
@@ -153,7 +156,7 @@ def test_pdf_has_the_pages_and_a_real_text_layer(report: Any) -> None:
 
 
 def test_pdf_metadata_has_no_creation_date(report: Any) -> None:
-    info = pypdf.PdfReader(str(report.out_dir / "report.pdf")).metadata
+    info = _pypdf().PdfReader(str(report.out_dir / "report.pdf")).metadata
     assert info is not None
     assert "/CreationDate" not in info
     assert info.title == f"MRAC report: {report.results.design.name}"
@@ -491,12 +494,16 @@ def test_bad_command_is_bad_input_before_anything_runs(
 
 
 def test_public_functions_reject_unknown_keywords(short_design: ma.Design) -> None:
-    with pytest.raises(TypeError):
-        gain_sweep(short_design, gamma=[[2, 2]])  # type: ignore[call-arg]
-    with pytest.raises(TypeError):
-        excitation_study(short_design, command="0")  # type: ignore[call-arg]
-    with pytest.raises(TypeError):
-        build_report(short_design, "x", experiment=["nominal"])  # type: ignore[call-arg]
+    """Valid arguments plus one misspelt keyword: the TypeError must name that keyword (not a
+    missing argument)."""
+    with pytest.raises(TypeError, match="unexpected keyword argument 'gamma'"):
+        gain_sweep(short_design, [[2, 2]], gamma=[[2, 2]])  # type: ignore[call-arg]
+    with pytest.raises(TypeError, match="unexpected keyword argument 'command'"):
+        excitation_study(short_design, commands={"zero": "0"}, command="0")  # type: ignore[call-arg]
+    with pytest.raises(TypeError, match="unexpected keyword argument 'experiment'"):
+        build_report(  # type: ignore[call-arg]
+            short_design, "x", experiments=["nominal"], experiment=["nominal"]
+        )
 
 
 def test_gain_sweep_validates_gains(short_design: ma.Design) -> None:
@@ -506,19 +513,21 @@ def test_gain_sweep_validates_gains(short_design: ma.Design) -> None:
         gain_sweep(short_design, [[2, 2], 2])
 
 
-def test_unavailable_experiment_renders_a_marked_page(
+def test_a_broken_study_module_is_an_error_not_a_page(
     short_design: ma.Design, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    """An ImportError from the package's own code (a broken or missing module) propagates: no
+    "not available" page, no report."""
+
     def missing(*args: Any, **kwargs: Any) -> Any:
         raise ImportError("no module named sample_period", name="sample_period")
 
     monkeypatch.setattr(build_module, "_run_sample_period", missing)
-    result = build_report(
-        short_design, tmp_path / "out", experiments=ExperimentsConfig(run=("sample_period",))
-    )
-    pages = _pdf_text(tmp_path / "out" / "report.pdf")
-    assert "not available:" in pages[-1] and "Sample-period study" in pages[-1]
-    assert "sample_period" in result.results.unavailable
+    with pytest.raises(ImportError, match="no module named sample_period"):
+        build_report(
+            short_design, tmp_path / "out", experiments=ExperimentsConfig(run=("sample_period",))
+        )
+    assert not (tmp_path / "out" / "report.pdf").exists()
 
 
 # --------------------------------------------------------------------------- full length
@@ -577,19 +586,42 @@ def test_sigterm_leaves_the_previous_report_and_no_temporary_files(
     assert _leftovers(out) == []
 
 
-def test_title_page_control_law_keeps_the_lessons_order(lesson: ma.Design) -> None:
-    """``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` (section 3), not sympy's term order."""
+@pytest.mark.parametrize(
+    ("known", "h_text"),
+    [("", ""), (" + x1**3", r" - x_{1}^{3}")],
+    ids=["lesson", "with-h"],
+)
+def test_title_page_control_law_keeps_the_lessons_order(
+    lesson: ma.Design, known: str, h_text: str
+) -> None:
+    """The title page prints ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` (section 3) in that
+    order, not sympy's term order (``4 r - ... - 4 x1 - 3 x2``). The expected text is written
+    from the lesson's numbers (kx = [-4, -3], kr = 4, phi = [sin x1, x1 x2]) and a known
+    ``h = x1^3`` added to the plant, not from the code that orders the terms."""
     import sympy
 
-    terms = lesson.control_law_terms()
-    assert [str(t) for t in terms] == [
-        "-4*x1",
-        "-3*x2",
-        "4*r",
-        "-theta1_hat*sin(x1)",
-        "-theta2_hat*x1*x2",
+    design = design_with(
+        lesson,
+        {
+            "simulation.t_final": 2.0,
+            "plant.equations": ["x2", f"theta1*sin(x1) + theta2*x1*x2{known} + u"],
+        },
+    )
+    # The certificates of the lesson itself: same Am and Q, so the same P, and no kernel to
+    # compile for the plant with h (the page's control law does not depend on them).
+    certificates = ma.certify(design_with(lesson, {"simulation.t_final": 2.0}))
+    figure = figures.title_page(design, certificates, {})
+    laws = [t.get_text() for t in figure.texts if t.get_text().startswith("$u = ")]
+    assert laws == [
+        r"$u = -4 x_{1} - 3 x_{2} + 4 r"
+        + h_text
+        + r" - \hat{\theta}_{1} \sin{\left(x_{1} \right)} - \hat{\theta}_{2} x_{1} x_{2}$"
     ]
-    assert sympy.expand(lesson.control_law() - sympy.Add(*terms)) == 0
-    text = figures._ordered_sum(terms, figures._hat_names(lesson.plant.parameters))
-    assert text.startswith("-4 x_{1} - 3 x_{2} + 4 r - \\hat{\\theta}_{1}")
+    law = design.control_law()
+    symbol = {s.name: s for s in law.free_symbols}  # the scenario's symbols carry assumptions
+    x1, x2, r, t1, t2 = (symbol[n] for n in ("x1", "x2", "r", "theta1_hat", "theta2_hat"))
+    expected = -4 * x1 - 3 * x2 + 4 * r - t1 * sympy.sin(x1) - t2 * x1 * x2
+    if known:
+        expected -= x1**3
+    assert sympy.expand(law - expected) == 0
     assert figures._ordered_sum((), {}) == "0"

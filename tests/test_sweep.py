@@ -259,7 +259,12 @@ def test_progress_reports_every_run(short):
 
 # --- Dask ------------------------------------------------------------------------------------
 
-distributed = pytest.importorskip("distributed")
+
+@pytest.fixture(scope="module")
+def distributed():
+    """The optional ``distributed`` package, or a skip of only the tests that need it."""
+    return pytest.importorskip("distributed")
+
 
 DASK_SWEEP = {
     "grid": {"plant.initial_state[1]": [-0.3, 0.5]},
@@ -275,7 +280,7 @@ def local_table(short):
 
 
 @pytest.mark.parametrize("processes", [False, True], ids=["threads", "processes"])
-def test_dask_results_equal_local_whatever_the_chunks(short, local_table, processes):
+def test_dask_results_equal_local_whatever_the_chunks(short, local_table, processes, distributed):
     with distributed.LocalCluster(
         n_workers=2,
         threads_per_worker=1,
@@ -291,7 +296,7 @@ def test_dask_results_equal_local_whatever_the_chunks(short, local_table, proces
             assert table.to_csv() == local_table.to_csv()
 
 
-def test_unreachable_scheduler_fails_fast_naming_it(short):
+def test_unreachable_scheduler_fails_fast_naming_it(short, distributed):
     start = time.monotonic()
     with pytest.raises(ConnectionError, match=r"tcp://127\.0\.0\.1:9 within 1 s"):
         sweep(short, grid={"adaptation.gamma": [1.0]}, scheduler="tcp://127.0.0.1:9", timeout=1)

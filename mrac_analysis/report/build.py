@@ -270,10 +270,8 @@ def _preflight(design: Design, config: ExperimentsConfig, selected: Sequence[str
         return None
     variants = _variants_design(design, config)
     if variants is not None:
-        try:
-            from ..experiments.variants import resolve_laws
-        except ImportError:
-            return variants
+        from ..experiments.variants import resolve_laws
+
         resolve_laws(variants)
     return variants
 
@@ -387,10 +385,10 @@ def run_experiments(
         for name in selected:
             step(name.replace("_", " "))
             start = time.perf_counter()
+            # No ImportError here: a broken module of the package is an error, and an optional
+            # third-party package fails with its install command (``_optional.optional_import``).
             try:
                 tables[name] = runners[name]()
-            except ImportError as exc:
-                unavailable[name] = f"this installation has no {exc.name or 'module'} ({exc})"
             except ScenarioError as exc:
                 # Settings validated above; what is left is a study that does not fit this
                 # scenario (e.g. steps that do not divide t_final): a page saying why.
