@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
+import re
 
 import numpy as np
 import pytest
@@ -72,10 +75,35 @@ def _right(lesson):
     return run.t, run.V, run.e, lesson.Q
 
 
-def test_certificate_objects_are_readable(lesson_certificates):
+VERDICT = r"^(\S.*?): (VERIFIED|NOT VERIFIED)$"
+
+
+def test_certificate_objects_are_readable(lesson_certificates, zero_command):
     text = str(lesson_certificates)
     assert "29/24" in text
-    assert "VERIFIED" in text
+    # Every verdict line of the lesson says VERIFIED, none NOT VERIFIED (a substring check for
+    # "VERIFIED" would match "NOT VERIFIED" too).
+    verdicts = re.findall(VERDICT, text, flags=re.MULTILINE)
+    assert verdicts == [
+        ("Lyapunov certificate", "VERIFIED"),
+        ("LMICertificate", "VERIFIED"),
+        ("ExcitationCertificate", "VERIFIED"),
+        ("DecreaseCertificate", "VERIFIED"),
+    ]
+    assert "NOT VERIFIED" not in text
+    # Problem 5 (zero command) is not persistently exciting: that certificate reads so.
+    design, run = zero_command
+    zero_certificates = ma.certify(design, trajectory=run)
+    zero = dict(re.findall(VERDICT, str(zero_certificates), flags=re.MULTILINE))
+    assert zero["ExcitationCertificate"] == "NOT VERIFIED"
+    assert zero["Lyapunov certificate"] == "VERIFIED"
+    # The recorded hash is SHA-256 of the canonical JSON of the scenario document, computed
+    # here from its definition, and it changes with the scenario.
     doc = lesson_certificates.to_dict()
-    assert doc["scenario_hash"] == lesson_certificates.design.scenario_hash
+    canonical = json.dumps(
+        lesson_certificates.design.document, sort_keys=True, separators=(",", ":")
+    )
+    assert doc["scenario_hash"] == hashlib.sha256(canonical.encode()).hexdigest()
+    assert doc["scenario"] == "lesson-18-2"
+    assert zero_certificates.to_dict()["scenario_hash"] != doc["scenario_hash"]
     assert set(doc["versions"]) >= {"mrac-analysis", "numpy", "scipy", "control", "cvxpy"}

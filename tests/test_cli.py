@@ -7,7 +7,9 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
+import sympy
 
 import mrac_analysis as ma
 from mrac_analysis.cli import main
@@ -147,10 +149,47 @@ def _public_callables():
             yield name, obj
 
 
+def _valid_arguments(name):
+    """Valid required arguments of each public function (a new one must be added here)."""
+    lesson = ma.load_scenario()
+    x1, x2, u, theta1 = sympy.symbols("x1 x2 u theta1")
+    t = np.linspace(0.0, 1.0, 11)
+    arguments = {
+        "analyse_structure": (([x1, x2], u, {theta1: 1.2}, [x2, theta1 * sympy.sin(x1) + u]), {}),
+        "certify": ((lesson,), {}),
+        "compare_csv": (("a.csv", "b.csv"), {}),
+        "decrease_certificate": ((t, np.zeros(11), np.zeros((11, 2)), np.eye(2)), {}),
+        "excitation_certificate": ((t, np.ones((11, 2))), {}),
+        "ideal_gains": ((lesson.plant.A, lesson.plant.b, lesson.reference), {}),
+        "lmi_certificate": ((lesson.reference.Am,), {}),
+        "load_scenario": ((), {}),
+        "lyapunov_certificate": ((lesson,), {}),
+        "make_design": (
+            (),
+            {
+                "states": ["x1", "x2"],
+                "equations": ["x2", "theta1*sin(x1) + u"],
+                "parameters": {"theta1": 1.2},
+                "reference_model": ([[0, 1], [-4, -3]], [0, 4]),
+                "command": "sin(t)",
+                "gamma": [8],
+                "dt": 1e-3,
+                "t_final": 1.0,
+            },
+        ),
+        "simulate": ((lesson,), {}),
+    }
+    return arguments[name]
+
+
 @pytest.mark.parametrize("name, function", list(_public_callables()))
 def test_public_functions_reject_unknown_keywords(name, function):
-    """No public function swallows **kwargs, so a misspelt keyword is always a TypeError."""
+    """No public function swallows **kwargs: valid required arguments plus one misspelt keyword
+    is a TypeError naming that keyword (the arguments alone bind, so it cannot come from a
+    missing one; the call fails before the function body runs)."""
     kinds = [p.kind for p in inspect.signature(function).parameters.values()]
     assert inspect.Parameter.VAR_KEYWORD not in kinds, name
-    with pytest.raises(TypeError):
-        function(not_a_parameter=1)
+    args, kwargs = _valid_arguments(name)
+    inspect.signature(function).bind(*args, **kwargs)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'not_a_parameter'"):
+        function(*args, **kwargs, not_a_parameter=1)

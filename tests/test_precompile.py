@@ -22,7 +22,7 @@ import pytest
 import mrac_analysis as ma
 from mrac_analysis.scenario import design_with
 from mrac_analysis.simulation import precompile as pc
-from mrac_analysis.simulation.run import kernel_source_for
+from mrac_analysis.simulation.run import kernel_for, kernel_source_for, run_raw
 
 SUBPROCESS_SECONDS = 300
 
@@ -106,11 +106,72 @@ def test_nothing_starts_when_everything_is_cached_or_jobs_is_zero(lesson, cache)
 
 def test_a_failed_worker_only_means_compiling_here(lesson, cache, monkeypatch):
     design = _designs(lesson, 0.733)[0]
+    python = sys.executable
     monkeypatch.setattr(pc.sys, "executable", "/bin/false")
     handle = pc.precompile([design], jobs=1)
     assert handle.digests and handle.wait() is False
-    assert not pc.is_cached(kernel_source_for(design))
-    assert ma.simulate(design).metrics().peak_tracking_error >= 0  # compiled in-process
+    source = kernel_source_for(design)
+    assert not pc.is_cached(source)
+    final_here = run_raw(design).z[-1].tolist()
+    # Compiled in this process (numba's counters: one miss, no hit) and saved to the cache ...
+    stats = kernel_for(design).run.stats
+    assert (sum(stats.cache_hits.values()), sum(stats.cache_misses.values())) == (0, 1)
+    assert pc.is_cached(source)
+    # ... where a fresh process loads it and computes the same numbers, bit for bit.
+    monkeypatch.setattr(pc.sys, "executable", python)
+    short = {"simulation.t_final": 1.0, "command.r": "0.733*sin(t)"}
+    ((hits, misses, final),) = _probe([short])
+    assert (hits, misses) == (1, 0)
+    assert final == final_here
+    assert np.all(np.isfinite(final))
+
+
+NUMBA_CACHE_PROBE = textwrap.dedent(
+    """
+    import json, os
+    from pathlib import Path
+    import mrac_analysis as ma
+    from mrac_analysis.scenario import design_with
+    from mrac_analysis.simulation import precompile as pc
+    from mrac_analysis.simulation.codegen import kernel_path
+    from mrac_analysis.simulation.run import kernel_source_for
+    changes = {"simulation.t_final": 0.1, "command.r": "0.737*sin(t)"}
+    design = design_with(ma.load_scenario(), changes)
+    source = kernel_source_for(design)
+    before = pc.is_cached(source)
+    ma.simulate(design)
+    stem = kernel_path(source).stem
+    print(json.dumps({
+        "before": before,
+        "after": pc.is_cached(source),
+        "started": list(pc.precompile([design], jobs=1).digests),
+        "in_numba_dir": len(list(Path(os.environ["NUMBA_CACHE_DIR"]).rglob(stem + ".run-*.nbi"))),
+        "beside": len(list(kernel_path(source).parent.rglob(stem + ".run-*.nbi"))),
+    }))
+    """
+)
+
+
+def test_a_kernel_cached_under_numba_cache_dir_is_seen_as_cached(cache, tmp_path):
+    """With ``NUMBA_CACHE_DIR`` numba keeps the index there, not in ``__pycache__`` beside the
+    kernel: a compiled kernel must count as cached there, so no worker is started for it."""
+    numba_dir = tmp_path / "numba-cache"
+    done = subprocess.run(
+        [sys.executable, "-c", NUMBA_CACHE_PROBE],
+        capture_output=True,
+        text=True,
+        timeout=SUBPROCESS_SECONDS,
+        check=True,
+        env={**os.environ, "MRAC_ANALYSIS_CACHE": str(cache), "NUMBA_CACHE_DIR": str(numba_dir)},
+    )
+    seen = json.loads(done.stdout)
+    assert seen == {
+        "before": False,
+        "after": True,
+        "started": [],
+        "in_numba_dir": 1,
+        "beside": 0,
+    }
 
 
 def test_no_interpreter_to_start_means_compiling_here(lesson, cache, monkeypatch):

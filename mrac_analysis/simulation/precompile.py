@@ -22,6 +22,7 @@ import threading
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -36,10 +37,28 @@ __all__ = ["Precompilation", "is_cached", "precompile"]
 
 
 def is_cached(source: KernelSource) -> bool:
-    """Whether numba's cache holds a compiled ``run`` for this kernel module (an index file
-    beside it; a stale index only means this process compiles again)."""
+    """Whether numba's cache holds a compiled ``run`` for this kernel module (its index file
+    where numba keeps it; a stale index only means this process compiles again)."""
     path = kernel_path(source)
-    return any(path.parent.joinpath("__pycache__").glob(f"{path.stem}.run-*.nbi"))
+    return any(
+        any(directory.glob(f"{path.stem}.run-*.nbi")) for directory in _numba_cache_dirs(path)
+    )
+
+
+def _numba_cache_dirs(path: Path) -> list[Path]:
+    """Where numba looks for the cache of functions defined in ``path``, in the order of
+    ``numba.core.caching._CacheImpl._locator_classes``: ``NUMBA_CACHE_DIR`` (numba's
+    ``config.CACHE_DIR``) alone when it is set, else ``__pycache__`` beside the file and the
+    user-wide cache numba falls back to when that is not writable."""
+    from numba.core import config
+    from numba.core.caching import UserProvidedCacheLocator
+    from numba.misc.appdirs import AppDirs
+
+    subpath = UserProvidedCacheLocator.get_suitable_cache_subpath(str(path))
+    if config.CACHE_DIR:
+        return [Path(config.CACHE_DIR) / subpath]
+    user_wide = AppDirs(appname="numba", appauthor=False).user_cache_dir
+    return [path.parent / "__pycache__", Path(user_wide) / subpath]
 
 
 def _compile(source: KernelSource, inputs: KernelInputs) -> None:
