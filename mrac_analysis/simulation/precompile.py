@@ -55,8 +55,9 @@ def _numba_cache_dirs(path: Path) -> list[Path]:
     from numba.misc.appdirs import AppDirs
 
     subpath = UserProvidedCacheLocator.get_suitable_cache_subpath(str(path))
-    if config.CACHE_DIR:
-        return [Path(config.CACHE_DIR) / subpath]
+    cache_dir = getattr(config, "CACHE_DIR", "")  # set by numba's config from the environment
+    if cache_dir:
+        return [Path(cache_dir) / subpath]
     user_wide = AppDirs(appname="numba", appauthor=False).user_cache_dir
     return [path.parent / "__pycache__", Path(user_wide) / subpath]
 
