@@ -396,8 +396,19 @@ def test_noise_is_reproducible_from_its_seed_across_processes(files, tmp_path, c
     assert data["a"] == data["b"]
     assert data["a"] != data["seed8"]
     assert data["a"] != data["quiet"]
-    # Only the noise differs: same times, same header.
-    assert data["a"].split(b"\n")[0] == data["seed8"].split(b"\n")[0]
+    # The whole files, column by column: another seed or no noise changes every column the
+    # measurement noise reaches through the controller (x, e, thetahat, u) and nothing else:
+    # the times and the reference model (driven by r alone) are the same to the last digit.
+    tables = {}
+    for name in ("a", "seed8", "quiet"):
+        header, *rows = data[name].decode().splitlines()
+        assert header == "t,x1,x2,xm1,xm2,e1,e2,theta_hat1,theta_hat2,u"
+        assert len(rows) == 20001  # t_final 20 s at dt 1e-3
+        tables[name] = list(zip(*(row.split(",") for row in rows), strict=True))
+    columns = header.split(",")
+    for other in ("seed8", "quiet"):
+        same = {c for c, x, y in zip(columns, tables["a"], tables[other], strict=True) if x == y}
+        assert same == {"t", "xm1", "xm2"}, other
 
 
 def test_the_scenario_hash_is_stable_and_sees_the_seed():

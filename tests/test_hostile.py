@@ -673,9 +673,20 @@ def test_empty_tables(write, table, fragment):
 
 @pytest.mark.parametrize("table", ["uncertainty", "actuator", "experiments"])
 def test_empty_optional_tables_are_the_defaults(write, table):
+    from mrac_analysis.experiments.config import experiments_config
+
     design = ma.load_scenario(write(with_key(LESSON_DOC, table, {})))
     assert design.uncertainty.is_ideal
     assert design.actuator.limit is None
+    # The defaults of docs/report.md ("[experiments]"), written out here: every experiment,
+    # problem 7's gains, problem 5's zero command, section 8.2's steps, no variants settings.
+    config = experiments_config(design)
+    assert config.run == ("nominal", "gain_sweep", "excitation", "sample_period", "variants")
+    assert config.gammas == ((2, 2), (8, 8), (30, 30))
+    assert dict(config.commands) == {"zero": "0"}
+    assert config.pe_window is None
+    assert config.dts == (1e-2, 5e-3, 2e-3, 1e-3, 5e-4)
+    assert config.variants_scenario is None and dict(config.variants_options) == {}
 
 
 @pytest.mark.parametrize(

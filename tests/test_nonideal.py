@@ -192,7 +192,14 @@ def test_noise_is_added_to_the_measured_state_only(lesson) -> None:
     assert np.std(difference) == pytest.approx(expected, rel=0.05)
     assert abs(np.mean(difference)) < 5 * expected / math.sqrt(len(run))
     # Plant and reference model are integrated noise-free: the recorded x is the true state.
-    assert np.all(np.isfinite(run.x))
+    # Its first equation x1' = x2 holds on the samples whatever u is: the trapezoid rule gives
+    # x1(t+dt) - x1(t) = dt (x2(t) + x2(t+dt)) / 2 + O(dt^3) (x2 is smooth within each step),
+    # measured ~1e-9 per step here, so 1e-6 per step. Had the noise (std 0.01 / 0.02) reached
+    # the recorded or integrated state, the residual would be of the noise's size, ~1e-2.
+    dt = design.simulation.dt
+    x1, x2 = run.x[:, 0], run.x[:, 1]
+    kinematics = np.diff(x1) - 0.5 * dt * (x2[1:] + x2[:-1])
+    assert np.max(np.abs(kinematics)) < 1e-6
 
 
 # --- sampled-data method -------------------------------------------------------------------------
