@@ -90,6 +90,91 @@ def test_the_study_says_where_the_implementation_departs(study) -> None:
     assert "order 4.01" in notes and "order 1.01" in notes
 
 
+def _lesson_closed_loop(t: float, z: np.ndarray) -> list[float]:
+    """The lesson's closed loop written out from sections 3-7, independently of the package:
+    ``x1' = x2``, ``x2' = theta1 sin x1 + theta2 x1 x2 + u`` (theta = [1.2, -0.4]),
+    ``u = -4 x1 - 3 x2 + 4 r - thetahat^T phi``, ``xm' = Am xm + bm r``, and the gradient law
+    ``thetahat' = 8 phi sigma`` with ``sigma = e^T P b = e1 / 8 + 5 e2 / 24`` (P = [[29/24, 1/8],
+    [1/8, 5/24]], b = [0, 1])."""
+    x1, x2, m1, m2, h1, h2 = z
+    r = 0.8 * math.sin(0.7 * t) + 0.35 * math.sin(1.9 * t)
+    phi1, phi2 = math.sin(x1), x1 * x2
+    u = -4 * x1 - 3 * x2 + 4 * r - h1 * phi1 - h2 * phi2
+    sigma = (x1 - m1) / 8 + 5 * (x2 - m2) / 24
+    return [
+        x2,
+        1.2 * phi1 - 0.4 * phi2 + u,
+        m2,
+        -4 * m1 - 3 * m2 + 4 * r,
+        8 * phi1 * sigma,
+        8 * phi2 * sigma,
+    ]
+
+
+@pytest.fixture(scope="session")
+def independent() -> tuple[np.ndarray, float]:
+    """``[x, xm, thetahat]`` on the study's 1e-2 grid and the RMS tracking error, by scipy's
+    DOP853 at rtol = atol = 1e-13 (an integrator of another family and order than the RK4
+    reference; about 0.3 s). The RMS is the trapezoid rule on a 1e-3 grid (relative error
+    ~1e-7)."""
+    from scipy.integrate import solve_ivp
+
+    fine = np.linspace(0.0, 20.0, 20001)
+    solution = solve_ivp(
+        _lesson_closed_loop,
+        (0.0, 20.0),
+        [0.8, -0.3, 0.0, 0.0, 0.0, 0.0],
+        method="DOP853",
+        t_eval=fine,
+        rtol=1e-13,
+        atol=1e-13,
+    )
+    assert solution.success
+    z = solution.y.T
+    e2 = np.sum((z[:, 0:2] - z[:, 2:4]) ** 2, axis=1)
+    rms = math.sqrt(np.sum(0.5 * np.diff(fine) * (e2[1:] + e2[:-1])) / 20.0)
+    return z[::10], rms
+
+
+def _augmented(trajectory: ma.Trajectory) -> np.ndarray:
+    return np.hstack([trajectory.x, trajectory.xm, trajectory.theta_hat])
+
+
+def test_errors_and_orders_agree_with_an_independent_integrator(study, independent) -> None:
+    """The study's reference and every reported error, checked against DOP853 on the lesson's
+    equations written out above, not against the study's own reference run."""
+    z_ind, rms_ind = independent
+    reference = _augmented(study.trajectories["reference"])
+    gap = float(np.max(np.abs(reference - z_ind)))
+    # RK4 at 5e-5 and DOP853 at 1e-13 agree to 9.5e-13 (measured); 1e-10 leaves a margin.
+    assert gap < 1e-10
+    errors: dict[str, float] = {}
+    for row in study.rows:
+        if row["status"] != "ok":
+            continue
+        own = float(np.max(np.abs(_augmented(study.trajectories[row["run"]]) - z_ind)))
+        # Triangle inequality: the error against the reference and against the independent
+        # solution differ by at most the gap between the two.
+        assert abs(row["error_vs_reference"] - own) <= gap + 1e-15, row["run"]
+        errors[row["run"]] = own
+    # Orders from the independent errors alone, where they are well above the gap: RK4 4.01
+    # (dt = 1e-2, 5e-3: truncation error dominates; [3.8, 4.2] as above) ...
+    assert 3.8 <= math.log(errors["rk4 dt=0.01"] / errors["rk4 dt=0.005"]) / math.log(2) <= 4.2
+    # ... and the sampled method first order for Ts <= 0.05 s, with error below Ts.
+    periods = [0.05, 0.02, 0.01, 0.005, 0.002, 0.001]
+    for coarse, fine in itertools.pairwise(periods):
+        e_c, e_f = errors[f"sampled Ts={coarse:g}"], errors[f"sampled Ts={fine:g}"]
+        assert 0.9 <= math.log(e_c / e_f) / math.log(coarse / fine) <= 1.15
+        assert e_f <= fine
+    # The departure is judged against the continuous loop's RMS tracking error; the independent
+    # one agrees with the reference run's to 1e-6 relative (trapezoid on a 1e-3 grid).
+    reference_rms = study.meta["reference_metrics"]["rms_tracking_error"]
+    assert reference_rms == pytest.approx(rms_ind, rel=1e-6)
+    ratio = {r["sample_period"]: r["rms_tracking_error"] / rms_ind for r in rows(study, "sampled")}
+    assert all(ratio[ts] <= 1.1 for ts in (0.2, 0.1, *periods))
+    assert ratio[0.5] > 1.1
+
+
 def test_table_layout_and_trajectories(study) -> None:
     assert study.name == "sample_period"
     assert study.columns == SAMPLE_PERIOD_COLUMNS
@@ -143,9 +228,24 @@ def test_noise_and_kinks_are_noted(lesson) -> None:
     assert "not smooth everywhere (the actuator limit (clip))" in notes
 
 
+def _zoh_radius(ts: float) -> float:
+    """Spectral radius of the lesson's nominal loop under zero-order hold, in closed form: the
+    double integrator's ``Ad = [[1, Ts], [0, 1]]``, ``Bd = [Ts^2 / 2, Ts]``, with
+    ``u = kx^T x``, ``kx = [-4, -3]`` (no matrix exponential)."""
+    closed = np.array([[1.0, ts], [0.0, 1.0]]) + np.outer([ts**2 / 2, ts], [-4.0, -3.0])
+    return float(np.max(np.abs(np.linalg.eigvals(closed))))
+
+
 def test_nominal_zoh_limit_is_none_when_stable_throughout(lesson) -> None:
     assert nominal_zoh_limit(lesson, up_to=0.5) is None
-    assert nominal_zoh_limit(lesson, up_to=5.0) == pytest.approx(2.0 / 3.0, rel=1e-3)
+    # Jury: p(-1) = 4 - 6 Ts, so the radius crosses 1 at Ts = 2/3; the closed-form eigenvalues
+    # confirm the crossing, and the function's limit (the first unstable Ts it finds, located to
+    # 1e-3 relative) lies just above it.
+    assert _zoh_radius(2.0 / 3.0 * (1 - 1e-6)) < 1.0 < _zoh_radius(2.0 / 3.0 * (1 + 1e-6))
+    assert all(_zoh_radius(ts) < 1.0 for ts in np.linspace(1e-3, 0.666, 200))
+    limit = nominal_zoh_limit(lesson, up_to=5.0)
+    assert limit is not None
+    assert 2.0 / 3.0 <= limit <= 2.0 / 3.0 * (1 + 1e-3)
 
 
 BAD = [
