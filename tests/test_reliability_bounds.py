@@ -183,30 +183,6 @@ def test_the_pe_gram_sums_are_bounded_before_simulating():
     )
 
 
-def test_too_many_parameters_for_the_sdp_are_refused_before_simulating():
-    # pe_memory_p60.toml / pe_memory_bomb_p200.toml: 60 and 200 parameters. Here 33, one past
-    # the default max_certificate_dimension = 32.
-    names = [f"th{i}" for i in range(33)]
-    terms = " + ".join(f"{n}*sin({i + 1}*x1)" for i, n in enumerate(names))
-    text = SCALAR_P6.replace(
-        "parameters = { a = 0.1, b = 0.1, c = 0.1, d = 0.1, e = 0.1, f = 0.1 }",
-        "parameters = { " + ", ".join(f"{n} = 0.01" for n in names) + " }",
-    )
-    text = text.replace(
-        '"a*sin(x1) + b*cos(x1) + c*tanh(x1) + d*sin(2*x1) + e*cos(2*x1) + f*x1 + u"',
-        f'"{terms} + u"',
-    ).replace("gamma = [1, 1, 1, 1, 1, 1]", "gamma = 1.0")
-    design = ma.load_scenario(text)
-    with pytest.raises(ScenarioError, match=r"plant.parameters: 33 parameters.*= 32"):
-        ma.certify(design)
-    t = np.linspace(0.0, 10.0, 1001)
-    phi = np.sin(np.outer(t, np.arange(1, 34)))
-    with pytest.raises(ScenarioError, match="max_certificate_dimension = 32"):
-        excitation_certificate(t, phi, window=2.0)
-    # Without the SDP cross-check only memory bounds it; a raised limit admits the SDP.
-    assert excitation_certificate(t, phi, window=2.0, use_cvxpy=False).alpha_cvxpy is None
-
-
 def _many_parameters(count: int, simulation_extra: str = "") -> str:
     names = [f"th{i}" for i in range(count)]
     terms = " + ".join(f"{n}*sin({i + 1}*x1)" for i, n in enumerate(names))
@@ -219,6 +195,20 @@ def _many_parameters(count: int, simulation_extra: str = "") -> str:
         f'"{terms} + u"',
     ).replace("gamma = [1, 1, 1, 1, 1, 1]", "gamma = 1.0")
     return text.replace("t_final = 10.0", "t_final = 10.0" + simulation_extra)
+
+
+def test_too_many_parameters_for_the_sdp_are_refused_before_simulating():
+    # pe_memory_p60.toml / pe_memory_bomb_p200.toml: 60 and 200 parameters. Here 33, one past
+    # the default max_certificate_dimension = 32.
+    design = ma.load_scenario(_many_parameters(33))
+    with pytest.raises(ScenarioError, match=r"plant.parameters: 33 parameters.*= 32"):
+        ma.certify(design)
+    t = np.linspace(0.0, 10.0, 1001)
+    phi = np.sin(np.outer(t, np.arange(1, 34)))
+    with pytest.raises(ScenarioError, match="max_certificate_dimension = 32"):
+        excitation_certificate(t, phi, window=2.0)
+    # Without the SDP cross-check only memory bounds it; a raised limit admits the SDP.
+    assert excitation_certificate(t, phi, window=2.0, use_cvxpy=False).alpha_cvxpy is None
 
 
 def test_a_plant_too_large_to_analyse_is_refused_before_the_structure_analysis():
