@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .exceptions import ScenarioError
+from .validation import unprintable_character
 
 __all__ = [
     "check_output_file",
@@ -359,8 +360,9 @@ def directory_for_name(name: str, root: str | os.PathLike[str] = "reports") -> P
         problem = "it is empty"
     elif _UNSAFE_LABEL.search(name):
         problem = "it contains a path separator"
-    elif not name.isprintable():
-        problem = "it contains a control or non-printable character"
+    elif (found := unprintable_character(name)) is not None:
+        # The same rule as every label when a scenario loads (validation.as_text).
+        problem = f"it contains the unprintable character {found[1]} at position {found[0]}"
     elif name.startswith("."):
         problem = "it starts with '.'"
     elif len(name.encode("utf-8", "surrogatepass")) > NAME_MAX_BYTES:
