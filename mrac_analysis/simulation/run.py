@@ -27,6 +27,7 @@ from ..exceptions import (
     UnreliableSimulationError,
 )
 from ..laws import law_from_options
+from ..limits import recorded_samples
 from ..stepsize import adaptation_messages, check_adaptation_step, check_modes
 from ..validation import as_number, as_positive_definite, as_vector
 from .codegen import KernelSource, KernelStructure, kernel_module_source, load_kernel
@@ -450,8 +451,7 @@ def run_kernel(
     """Call ``kernel.run`` with ``args`` (checked by :func:`check_inputs`) into freshly
     allocated record buffers."""
     check_inputs(kernel, args, law_params_size=law_params_size)
-    every = args.record_every
-    n_rec = args.n_steps // every + 1 + (1 if args.n_steps % every else 0)
+    n_rec = recorded_samples(args.n_steps, args.record_every)
     m = args.z0.shape[0]
     rec_t = np.empty(n_rec)
     rec_z = np.empty((n_rec, m))
