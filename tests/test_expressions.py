@@ -6,13 +6,13 @@ import ast
 import io
 import math
 import re
-import time
 from pathlib import Path
 
 import numba
 import numpy as np
 import pytest
 import sympy
+from guards import hang_guard
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -103,9 +103,8 @@ def test_free_symbols_are_the_declared_symbols() -> None:
 
 def test_long_chains_are_accepted_and_fast() -> None:
     text = " + ".join(f"{i}*x1*x2" for i in range(1, 300))
-    start = time.perf_counter()
-    assert parse(text) == sum(range(1, 300)) * x1 * x2
-    assert time.perf_counter() - start < 2.0
+    with hang_guard():
+        assert parse(text) == sum(range(1, 300)) * x1 * x2
 
 
 # --- hostile input ----------------------------------------------------------------------------
@@ -221,10 +220,8 @@ def test_hostile_text_is_rejected_naming_the_key_and_the_text(text: str) -> None
 
 @pytest.mark.parametrize("text", HOSTILE + BOMBS, ids=lambda text: repr(text[:30]))
 def test_hostile_text_fails_fast(text: str) -> None:
-    start = time.perf_counter()
-    with pytest.raises(ScenarioError):
+    with hang_guard(), pytest.raises(ScenarioError):
         parse(text)
-    assert time.perf_counter() - start < 2.0  # a hang guard, not a benchmark
 
 
 @pytest.mark.parametrize(

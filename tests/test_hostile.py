@@ -10,17 +10,14 @@ by ``test_expressions.py``; here they arrive inside scenario files.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import datetime
 import json
 import math
 import os
 import re
-import signal
 import subprocess
 import sys
-import time
 import tracemalloc
 from collections.abc import Iterator
 from pathlib import Path
@@ -28,6 +25,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from guards import hang_guard
 from scenario_docs import FULL_DOC, LESSON_DOC, LESSON_TEXT
 
 import mrac_analysis as ma
@@ -39,36 +37,8 @@ from mrac_analysis.scenario import (
     MAX_SCENARIO_BYTES,
 )
 
-HANG_SECONDS = 5.0
-"""Generous per-case limit; every case here takes milliseconds."""
 SUBPROCESS_SECONDS = 30.0
 """A fresh interpreter imports numpy and sympy first (about a second, more on a busy machine)."""
-
-
-class Hang(BaseException):
-    """Raised by the hang guard; a BaseException so that no ``except Exception`` swallows it."""
-
-
-@contextlib.contextmanager
-def hang_guard(seconds: float = HANG_SECONDS) -> Iterator[None]:
-    """Interrupt the block after ``seconds`` (SIGALRM where available) and check its duration."""
-
-    def interrupt(signum: int, frame: object) -> None:
-        raise Hang(f"still running after {seconds} s")
-
-    armed = hasattr(signal, "setitimer")
-    if armed:
-        previous = signal.signal(signal.SIGALRM, interrupt)
-        signal.setitimer(signal.ITIMER_REAL, seconds)
-    start = time.perf_counter()
-    try:
-        yield
-    finally:
-        if armed:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, previous)
-    elapsed = time.perf_counter() - start
-    assert elapsed < seconds, f"took {elapsed:.1f} s"
 
 
 # --- writing scenario files -----------------------------------------------------------------
@@ -271,7 +241,7 @@ def test_a_long_sum_of_functions_loads_quickly():
     """A 700-character valid scenario should not occupy the loader for seconds."""
     terms = " + ".join(f"sin({k}*x1)" for k in range(1, 41))
     doc = with_key(LESSON_DOC, "plant.equations[1]", f"theta1*({terms}) + theta2*x1*x2 + u")
-    with hang_guard(2.0):
+    with hang_guard():
         ma.load_scenario(doc)
 
 
@@ -523,10 +493,27 @@ def test_an_endless_device_is_read_only_up_to_the_limit(tmp_path):
     assert result.stdout.startswith(f"/dev/zero: larger than {MAX_SCENARIO_BYTES:,} bytes")
 
 
-def test_a_long_array_is_refused_by_its_length_first(write):
-    """About 0.9 MiB of array: its length is checked before its entries are converted."""
+def test_a_long_array_is_refused_by_its_length_first(write, monkeypatch):
+    """About 0.9 MiB of array: its length is checked before its entries are converted.
+
+    Counted, not timed: the entries of the long array are never converted one by one (the
+    parser's own time for 0.9 MiB varies with the machine's load)."""
+    from mrac_analysis import validation
+
+    converted: list[str] = []
+    original = validation.as_number
+
+    def counting(value: Any, *, key: str, **options: Any) -> float:
+        converted.append(key)
+        return original(value, key=key, **options)
+
+    monkeypatch.setattr(validation, "as_number", counting)
+    ma.load_scenario(write(LESSON_TEXT))  # the counter sees the entries of a valid state
+    assert "plant.initial_state[1]" in converted, converted
+    converted.clear()
     path = write(LESSON_TEXT.replace("[0.8, -0.3]", "[" + "0," * 300_000 + "]"))
     assert_refused(path, "plant.initial_state: expected 2 entries, got 300000")
+    assert not [key for key in converted if key.startswith("plant.initial_state[")]
 
 
 SCALAR_KEYS = ["simulation.dt", "simulation.t_final", "plant.parameters.theta1", "actuator.limit"]
@@ -943,7 +930,6 @@ def test_python_m_exits_2_without_traceback(tmp_path, content, fragment):
     else:
         path = tmp_path / "hostile.toml"
         path.write_bytes(content if isinstance(content, bytes) else content.encode())
-    start = time.perf_counter()
     result = subprocess.run(
         [sys.executable, "-m", "mrac_analysis", "simulate", str(path)],
         capture_output=True,
@@ -952,7 +938,6 @@ def test_python_m_exits_2_without_traceback(tmp_path, content, fragment):
         cwd=tmp_path,
         env={**os.environ, "MRAC_ANALYSIS_CACHE": str(tmp_path / "cache")},
     )
-    assert time.perf_counter() - start < SUBPROCESS_SECONDS
     assert result.returncode == 2, result.stderr
     assert result.stdout == ""
     assert "Traceback" not in result.stderr

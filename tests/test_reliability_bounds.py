@@ -9,12 +9,12 @@ its own cumulative sum), with the tolerance stated beside them.
 from __future__ import annotations
 
 import math
-import time
 import tracemalloc
 from pathlib import Path
 
 import numpy as np
 import pytest
+from guards import hang_guard
 from scenario_docs import LESSON_TEXT
 
 import mrac_analysis as ma
@@ -23,9 +23,14 @@ from mrac_analysis.cli import main
 from mrac_analysis.exceptions import ScenarioError
 from mrac_analysis.limits import Limits
 from mrac_analysis.scenario import design_with
+from mrac_analysis.simulation import run as run_module
 from mrac_analysis.sweep import sweep
 
 LESSON_SIMULATION = 'dt = 0.001\nt_final = 20.0\nmethod = "rk4"\n'
+
+
+def _must_not_run(*args, **kwargs):
+    raise AssertionError("a kernel was compiled or run before the work was refused")
 
 
 def lesson_text(simulation: str) -> str:
@@ -36,10 +41,8 @@ def lesson_text(simulation: str) -> str:
 
 def refused(source: str | Path, *fragments: str) -> str:
     """``load_scenario`` refuses within a second (nothing is allocated or run), naming each."""
-    start = time.perf_counter()
-    with pytest.raises(ScenarioError) as info:
+    with hang_guard(), pytest.raises(ScenarioError) as info:
         ma.load_scenario(source)
-    assert time.perf_counter() - start < 5.0  # a hang guard, not a benchmark
     message = str(info.value)
     for fragment in fragments:
         assert fragment in message, message
@@ -165,17 +168,18 @@ t_final = 10.0
 """
 
 
-def test_the_pe_gram_sums_are_bounded_before_simulating():
+def test_the_pe_gram_sums_are_bounded_before_simulating(monkeypatch):
     # n = 1, p = 6, 10001 samples. One run keeps 2n + 2p + 5 = 19 signals (1,520,152 bytes);
     # the PE certificate's two cumulative sums and phi 2 p^2 + p = 78 (6,240,624 bytes).
     limit_gib = 3e6 / 1024**3
     design = ma.load_scenario(
         SCALAR_P6.replace("t_final = 10.0", f"t_final = 10.0\nmax_memory_gib = {limit_gib!r}")
     )
-    start = time.perf_counter()
-    with pytest.raises(ScenarioError, match=r"10,001 samples x 6 parameters need 6,240,624 bytes"):
-        ma.certify(design)
-    assert time.perf_counter() - start < 1.0  # refused before the run (compiling takes seconds)
+    with monkeypatch.context() as patch:  # refused before any kernel is compiled or run
+        patch.setattr(run_module, "kernel_for", _must_not_run)
+        expected = r"10,001 samples x 6 parameters need 6,240,624 bytes"
+        with pytest.raises(ScenarioError, match=expected):
+            ma.certify(design)
     small = limit_gib / 2
     refused(
         SCALAR_P6.replace("t_final = 10.0", f"t_final = 10.0\nmax_memory_gib = {small!r}"),

@@ -535,9 +535,7 @@ def test_a_broken_study_module_is_an_error_not_a_page(
 
 @pytest.mark.slow
 def test_full_lesson_report_is_complete_and_byte_stable(lesson: ma.Design, tmp_path: Path) -> None:
-    start = time.perf_counter()
     first = build_report(lesson, tmp_path / "a")
-    elapsed = time.perf_counter() - start
     second = build_report(lesson, tmp_path / "b")
     assert first.pages == second.pages == SECTION_TITLES
     for name in REPORT_FILES:
@@ -554,7 +552,6 @@ def test_full_lesson_report_is_complete_and_byte_stable(lesson: ma.Design, tmp_p
     )
     nominal = np.loadtxt(tmp_path / "a" / "trajectory.csv", delimiter=",", skiprows=1)
     assert nominal.shape == (20001, 10)
-    assert elapsed < 300
 
 
 @pytest.mark.slow

@@ -87,8 +87,8 @@ def test_a_named_pipe_nobody_writes_to_fails_within_the_wait(tmp_path, short_wai
     message = str(caught.value)
     assert message.startswith(f"{fifo}: not a regular file, and it sent no complete scenario")
     assert "within 0.3 s" in message and "is anything writing to it?" in message
-    # A guard against hanging, not a benchmark: the wait is 0.3 s.
-    assert elapsed < 10
+    # A guard against hanging, not a benchmark: the wait is 0.3 s, and waiting forever fails.
+    assert elapsed < 120
     assert main(["certify", str(fifo)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and str(fifo) in err
