@@ -14,7 +14,6 @@ sympy is never asked for a huge exact number or a function of an out-of-range fl
 from __future__ import annotations
 
 import ast
-import difflib
 import keyword
 import math
 import re
@@ -27,6 +26,7 @@ from types import MappingProxyType
 import sympy
 
 from mrac_analysis.exceptions import ScenarioError
+from mrac_analysis.schema import closest
 
 __all__ = [
     "CONSTANTS",
@@ -428,9 +428,8 @@ class _Builder:
 
     def suggest(self, name: str) -> str:
         choices = [*self.symbols, *FUNCTIONS, *CONSTANTS]
-        close = [choice for choice in choices if choice.lower() == name.lower()]
-        close = close or difflib.get_close_matches(name, choices, n=1)
-        return f" (did you mean {close[0]!r}?)" if close else ""
+        match = closest(name, choices)
+        return f" (did you mean {match!r}?)" if match else ""
 
     def sum(self, node: ast.BinOp) -> _Built:
         terms: list[sympy.Expr] = []

@@ -9,7 +9,6 @@ naming the file (when there is one) and the key at fault.
 from __future__ import annotations
 
 import copy
-import difflib
 import math
 import os
 import tomllib
@@ -29,6 +28,7 @@ from .laws import LAWS, law_from_options
 from .limits import KEYS as LIMIT_KEYS
 from .limits import check_model_size, check_run, check_steps, limits_from_table
 from .reference import ReferenceModel, ideal_gains
+from .schema import check_keys, dotted_parts, unknown_key_error
 from .structure import analyse_structure
 from .validation import (
     as_number,
@@ -107,21 +107,6 @@ def _path(table: str, key: str) -> str:
     return f"{table}.{key}" if table else key
 
 
-def _unknown_key_error(table: str, key: Any, valid: Sequence[str]) -> ScenarioError:
-    where = f"[{table}]" if table else "the top level"
-    if not isinstance(key, str):  # only from Python documents: TOML keys are strings
-        return ScenarioError(
-            f"{table or 'scenario'}: keys must be strings, got the key {describe(key)} in "
-            f"{where} (valid keys: {', '.join(valid)})"
-        )
-    close = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.6)
-    hint = f"; did you mean '{close[0]}'?" if close else ""
-    return ScenarioError(
-        f"{_path(table, printable(key, limit=80))}: unknown key in {where}{hint} "
-        f"(valid keys: {', '.join(valid)})"
-    )
-
-
 def _table(doc: Mapping[str, Any], name: str, *, required: bool) -> dict[str, Any]:
     value = doc.get(name)
     if value is None:
@@ -137,10 +122,7 @@ def _table(doc: Mapping[str, Any], name: str, *, required: bool) -> dict[str, An
 
 
 def _check_keys(table: str, value: Mapping[str, Any], extra: Sequence[str] = ()) -> None:
-    valid = _TABLES[table] + tuple(extra)
-    for key in value:
-        if key not in valid:
-            raise _unknown_key_error(table, key, valid)
+    check_keys(table, value, _TABLES[table] + tuple(extra))
 
 
 def _required(table: str, value: Mapping[str, Any], key: str) -> Any:
@@ -347,7 +329,7 @@ def _build(document: Mapping[str, Any]) -> Design:
     every_option = {opt for cls in LAWS.values() for opt in cls.options}
     for key in law_keys:
         if key not in every_option:
-            raise _unknown_key_error(
+            raise unknown_key_error(
                 "adaptation", key, _TABLES["adaptation"] + tuple(sorted(every_option))
             )
     law = law_from_options(law_name, law_keys)
@@ -517,7 +499,7 @@ def _uncertainty(
             )
         for key in raw_noise:
             if key not in ("std", "seed"):
-                raise _unknown_key_error("uncertainty.noise", key, ("std", "seed"))
+                raise unknown_key_error("uncertainty.noise", key, ("std", "seed"))
         std = as_vector(
             _required("uncertainty.noise", raw_noise, "std"), key="uncertainty.noise.std", length=n
         )
@@ -767,22 +749,14 @@ def design_with(design: Design, changes: Mapping[str, Any]) -> Design:
     """
     document = copy.deepcopy(design.document)
     for dotted, value in changes.items():
-        if not isinstance(dotted, str):
-            raise ScenarioError(
-                f"{describe(dotted)}: not a dotted scenario key such as adaptation.gamma"
-            )
-        parts = dotted.split(".")
-        if not all(parts):
-            raise ScenarioError(
-                f"{printable(dotted, limit=80)}: not a dotted scenario key such as adaptation.gamma"
-            )
+        parts = dotted_parts(dotted)
         node: dict[str, Any] = document
         for depth, part in enumerate(parts[:-1]):
             table = ".".join(parts[:depth])
             valid = _TABLES.get(table, tuple(node))
             if part not in node:
                 if part not in valid or depth > 0:
-                    raise _unknown_key_error(table, part, valid)
+                    raise unknown_key_error(table, part, valid)
                 node[part] = {}
             child = node[part]
             if not isinstance(child, dict):
@@ -794,12 +768,12 @@ def design_with(design: Design, changes: Mapping[str, Any]) -> Design:
         leaf = parts[-1]
         table = ".".join(parts[:-1])
         if table == "plant.parameters" and leaf not in node:
-            raise _unknown_key_error(table, leaf, tuple(node))
+            raise unknown_key_error(table, leaf, tuple(node))
         if table in _TABLES:
             extra: tuple[str, ...] = ()
             if table == "adaptation":
                 extra = tuple(sorted({o for cls in LAWS.values() for o in cls.options}))
             if leaf not in _TABLES[table] + extra:
-                raise _unknown_key_error(table, leaf, _TABLES[table] + extra)
+                raise unknown_key_error(table, leaf, _TABLES[table] + extra)
         node[leaf] = _plain(_expr_text(value))
     return design_from_document(document)

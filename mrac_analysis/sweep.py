@@ -39,6 +39,7 @@ from .io import check_output_file
 from .laws import LAWS
 from .limits import check_sweep, sweep_run_bytes
 from .scenario import MAX_SEED, design_with
+from .schema import lookup
 from .simulation.codegen import KernelSource, load_kernel
 from .simulation.run import (
     BatchInputs,
@@ -262,15 +263,6 @@ def _base_key(key: str) -> tuple[str, int | None]:
     return key, None
 
 
-def _document_value(document: Mapping[str, Any], dotted: str) -> Any:
-    node: Any = document
-    for part in dotted.split("."):
-        if not isinstance(node, Mapping) or part not in node:
-            return None
-        node = node[part]
-    return node
-
-
 def _resolve(document: Mapping[str, Any], values: Mapping[str, Any]) -> dict[str, Any]:
     """Turn ``KEY[i]`` entries into whole-list values of ``KEY`` (other entries pass through)."""
     changes: dict[str, Any] = {}
@@ -279,7 +271,7 @@ def _resolve(document: Mapping[str, Any], values: Mapping[str, Any]) -> dict[str
         if index is None:
             changes[base] = value
             continue
-        current = changes.get(base, _document_value(document, base))
+        current = changes.get(base, lookup(document, base))
         if not isinstance(current, list):
             raise ScenarioError(f"{key}: {base} is not a list in the scenario; cannot index it")
         if index >= len(current):
@@ -389,7 +381,7 @@ def _is_edit(design: Design, key: str, row: Mapping[str, Any], base: KernelInput
     table, _, leaf = base_key.partition(".")
     if table == "adaptation" and leaf in {o for cls in LAWS.values() for o in cls.options}:
         return True
-    current = _document_value(design.document, base_key)
+    current = lookup(design.document, base_key)
     probe = _resolve(design.document, {key: row[key]} if current is None else {base_key: current})
     try:
         return edited_inputs(design, probe, base) is not None

@@ -30,7 +30,6 @@ Unknown keys are errors with a did-you-mean; every error names the key, e.g.
 from __future__ import annotations
 
 import copy
-import difflib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -43,7 +42,8 @@ from .._typing import Float2D
 from ..design import TIME, Design, SimulationSettings
 from ..exceptions import ScenarioError
 from ..laws import LAWS, AdaptiveLaw
-from ..scenario import _unknown_key_error, command_expression
+from ..scenario import command_expression
+from ..schema import check_keys, suggestion, unknown_key_error
 from ..validation import as_number, as_positive_definite, as_text, describe, printable, quote
 
 __all__ = [
@@ -153,10 +153,7 @@ class VariantsTable:
 
 
 def _unknown_law(name: Any, key: str) -> ScenarioError:
-    hint = ""
-    if isinstance(name, str):
-        close = difflib.get_close_matches(name, list(LAWS), n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else ""
+    hint = suggestion(name, LAWS, style="()")
     return ScenarioError(
         f"{key}: unknown adaptive law {quote(name)}{hint}; valid: {', '.join(LAWS)}"
     )
@@ -221,8 +218,7 @@ def parse_variants_table(raw: Any) -> VariantsTable:
             _build_law(key, value, key=law_key)
             options[key] = MappingProxyType(copy.deepcopy(dict(value)))
         else:
-            close = difflib.get_close_matches(str(key), [*LAWS, "laws"], n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else ""
+            hint = suggestion(str(key), [*LAWS, "laws"])
             raise ScenarioError(
                 f"{_TABLE_KEY}.{printable(str(key), limit=80)}: neither 'laws' nor a registered "
                 f"adaptive law{hint} (valid keys: laws, {', '.join(LAWS)}, {_REPORT_KEY})"
@@ -337,10 +333,9 @@ def select_experiments(names: Any, *, key: str) -> tuple[str, ...]:
 
 
 def _unknown_experiment(name: Any, key: str) -> ScenarioError:
-    close = difflib.get_close_matches(str(name), list(EXPERIMENTS), n=1, cutoff=0.6)
-    hint = f"; did you mean '{close[0]}'?" if close else ""
     return ScenarioError(
-        f"{key}: unknown experiment {quote(name)}{hint} (experiments: {', '.join(EXPERIMENTS)})"
+        f"{key}: unknown experiment {quote(name)}{suggestion(str(name), EXPERIMENTS)} "
+        f"(experiments: {', '.join(EXPERIMENTS)})"
     )
 
 
@@ -382,7 +377,7 @@ def parse_experiments(
     top = _table({} if table is None else table, key)
     for name in top:
         if name not in _KEYS["experiments"]:
-            raise _unknown_key_error(key, str(name), _KEYS["experiments"])
+            raise unknown_key_error(key, str(name), _KEYS["experiments"])
     run = select_experiments(top["run"], key=f"{key}.run") if "run" in top else EXPERIMENTS
 
     sweep = _table(top.get("gain_sweep", {}), f"{key}.gain_sweep")
@@ -428,9 +423,7 @@ def parse_experiments(
 
 
 def _check_table_keys(table: Mapping[str, Any], key: str, valid: Sequence[str]) -> None:
-    for name in table:
-        if name not in valid:
-            raise _unknown_key_error(key, str(name), tuple(valid))
+    check_keys(key, {str(name): None for name in table}, valid)
 
 
 def experiments_config(design: Design) -> ExperimentsConfig:

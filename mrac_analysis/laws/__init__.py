@@ -5,11 +5,11 @@ Adding a law is one new file and one line in :data:`LAWS`.
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Mapping
 from typing import Any
 
 from ..exceptions import ScenarioError
+from ..schema import suggestion
 from .base import AdaptiveLaw
 from .deadzone import DeadZone
 from .emod import EModification
@@ -48,8 +48,7 @@ def law_from_options(
     try:
         cls = LAWS[name]
     except KeyError:
-        close = difflib.get_close_matches(name, list(LAWS), n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        hint = suggestion(name, LAWS, style="()")
         raise ScenarioError(
             f"{key}.law: unknown adaptive law {name!r}{hint}; valid: {', '.join(LAWS)}"
         ) from None
