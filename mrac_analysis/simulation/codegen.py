@@ -30,7 +30,7 @@ from types import ModuleType
 
 import sympy
 
-from .. import __version__
+from .._version import __version__
 from ..expressions import to_numba_source
 from ..io import write_text_atomically
 from ..laws import LAWS
