@@ -13,7 +13,7 @@ from __future__ import annotations
 import copy
 import difflib
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, Protocol
+from typing import Any
 
 from .exceptions import ScenarioError
 from .limits import KEYS as LIMIT_KEYS
@@ -67,16 +67,12 @@ NOISE_KEYS: tuple[str, ...] = ("std", "seed")
 """The keys of ``[uncertainty.noise]``."""
 
 
-class _Law(Protocol):
-    options: tuple[str, ...]
-
-
-def law_options(laws: Mapping[str, type[_Law]]) -> tuple[str, ...]:
+def law_options(laws: Mapping[str, Any]) -> tuple[str, ...]:
     """Every option name of the registered ``laws`` (pass ``LAWS``), sorted, each once."""
     return tuple(sorted({option for cls in laws.values() for option in cls.options}))
 
 
-def table_keys(table: str, laws: Mapping[str, type[_Law]]) -> tuple[str, ...]:
+def table_keys(table: str, laws: Mapping[str, Any]) -> tuple[str, ...]:
     """The valid keys of ``[table]``: :data:`TABLES`, plus the law options for ``[adaptation]``."""
     if table == LAW_TABLE:
         return TABLES[table] + law_options(laws)
