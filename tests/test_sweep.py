@@ -124,11 +124,14 @@ def test_distribution_text_is_accepted_by_sweep(short):
         ({"grid": {"plant.initial_state[5]": [1.0]}}, "has 2 entries"),
         ({"grid": {"adaptation.law[0]": [1.0]}}, "not a list"),
         ({}, "nothing to vary"),
-        ({"grid": {"adaptation.gamma": [1]}, "runs": 3}, "without --vary"),
+        ({"grid": {"adaptation.gamma": [1]}, "runs": 3}, "^runs: .* without vary every run"),
         ({"grid": {"adaptation.gamma": []}}, "non-empty list"),
-        ({"vary": {"adaptation.gamma": "uniform(1,2)"}, "runs": 0}, "--runs"),
-        ({"vary": {"adaptation.gamma": "uniform(1,2)"}, "seed": -1}, "--seed"),
-        ({"grid": {"adaptation.gamma": [1]}, "scheduler": "localhost"}, "not a scheduler address"),
+        ({"vary": {"adaptation.gamma": "uniform(1,2)"}, "runs": 0}, "^runs: expected a whole"),
+        ({"vary": {"adaptation.gamma": "uniform(1,2)"}, "seed": -1}, "^seed: expected a whole"),
+        ({"grid": {"adaptation.gamma": [1]}, "scheduler": "localhost"}, "^scheduler: 'localhost'"),
+        ({"grid": {"adaptation.gamma": [1]}, "jobs": 0}, "^jobs: expected a whole"),
+        ({"grid": {"adaptation.gamma": [1]}, "chunk_size": 0}, "^chunk_size: expected a whole"),
+        ({"grid": {"adaptation.gamma": [1]}, "timeout": 0}, "^timeout: expected a finite"),
         (
             {"grid": {"adaptation.gamma": [1]}, "vary": {"adaptation.gamma": "uniform(1,2)"}},
             "varied twice",
@@ -136,8 +139,41 @@ def test_distribution_text_is_accepted_by_sweep(short):
     ],
 )
 def test_bad_sweep_input(short, kwargs, message):
-    with pytest.raises(ScenarioError, match=message):
+    with pytest.raises(ScenarioError, match=message) as info:
         sweep(short, **kwargs)
+    # The Python API names its own arguments, never a command-line flag.
+    assert "--" not in str(info.value)
+
+
+def test_nothing_to_vary_names_the_python_arguments(short):
+    with pytest.raises(ScenarioError) as info:
+        sweep(short)
+    assert str(info.value) == (
+        "sweep: nothing to vary; give grid={KEY: [V1, V2, ...]} or vary={KEY: 'uniform(a,b)'}"
+    )
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["sweep"], "sweep: nothing to vary; give --grid KEY=V1,V2,... or --vary KEY=..."),
+        (
+            ["sweep", "--grid", "adaptation.gamma=1,2", "--runs", "3"],
+            "--runs: repeats random draws; without --vary every run is the same",
+        ),
+        (
+            ["sweep", "--grid", "adaptation.gamma=1", "--scheduler", "localhost"],
+            "--scheduler: 'localhost' is not a scheduler address such as tcp://host:8786",
+        ),
+        (
+            ["sweep", "--grid", "adaptation.gamma=1", "--vary", "adaptation.gamma=uniform(1,2)"],
+            "adaptation.gamma: varied twice (give each key once, in --grid or --vary)",
+        ),
+    ],
+)
+def test_cli_sweep_errors_name_the_flags(argv, message, capsys):
+    assert main(argv) == 2
+    assert capsys.readouterr().err == f"mrac-analysis: error: {message}\n"
 
 
 def test_invalid_draw_names_the_run_and_key(short):
@@ -236,7 +272,7 @@ def test_csv_output_is_atomic(short, tmp_path, monkeypatch):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("mrac_analysis.sweep._execute_local", interrupted)
+    monkeypatch.setattr("mrac_analysis.sweep.execute_local", interrupted)
     with pytest.raises(KeyboardInterrupt):
         sweep(short, grid={"adaptation.gamma": [3.0]}, jobs=1, out=tmp_path / "new.csv")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["runs.csv"]

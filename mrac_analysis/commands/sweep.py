@@ -124,13 +124,24 @@ class _Progress:
 def run(args: argparse.Namespace) -> int:
     from ..exceptions import ScenarioError
     from ..scenario import load_scenario
-    from ..sweep import parse_grid, parse_vary, sweep
+    from ..sweep import CLI_NAMES, check_arguments, parse_grid, parse_vary, sweep
 
     grid = [parse_grid(text) for text in args.grid]
     vary = [parse_vary(text) for text in args.vary]
     if args.out is not None:
         check_output_file(args.out)
     design = load_scenario(args.scenario)
+    check_arguments(
+        grid,
+        vary,
+        runs=args.runs,
+        seed=args.seed,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        chunk_size=args.chunk_size,
+        timeout=args.timeout,
+        names=CLI_NAMES,
+    )
     progress = _Progress(not args.quiet)
     try:
         table = sweep(
