@@ -1,208 +1,44 @@
-"""Safe parsing of scenario expressions into sympy, and printing them as numba source or mathtext.
-
-Scenario files come from strangers, so their strings (``"theta1*sin(x1) + theta2*x1*x2 + u"``,
-``"0.8*sin(0.7*t) + 0.35*sin(1.9*t)"``) never reach ``eval``, ``exec``, ``sympify``,
-``parse_expr`` or ``lambdify``. They are parsed with :func:`ast.parse` and the sympy tree is
-built node by node from a whitelist: numeric literals, declared names, ``pi``, ``+ - * / **``
-with a literal exponent, and one-argument calls of the functions in :data:`FUNCTIONS`.
+"""The whitelist parser: scenario text to a sympy expression, node by node, never evaluated.
 
 Every constant sub-expression is also evaluated in floating point while it is built, so that
-division by zero, overflow and complex values are reported at the node that causes them, and
-sympy is never asked for a huge exact number or a function of an out-of-range float.
+division by zero, overflow and complex values are reported at the node that causes them.
 """
 
 from __future__ import annotations
 
 import ast
-import keyword
 import math
-import re
 import reprlib
-import unicodedata
 import warnings
-from collections.abc import Callable, Collection, Mapping
-from types import MappingProxyType
+from collections.abc import Collection, Mapping
 
 import sympy
 
-from mrac_analysis.exceptions import ScenarioError
-from mrac_analysis.schema import closest
-
-__all__ = [
-    "CONSTANTS",
-    "FUNCTIONS",
-    "MAX_DEPTH",
-    "MAX_EXPONENT",
-    "MAX_INT_DIGITS",
-    "MAX_NAME_LENGTH",
-    "MAX_NODES",
-    "MAX_TEXT_LENGTH",
-    "RESERVED_NAMES",
-    "check_identifier",
-    "parse_expression",
-    "to_mathtext",
-    "to_numba_source",
-]
-
-MAX_TEXT_LENGTH = 10_000
-"""Longest accepted expression text, in characters."""
-MAX_DEPTH = 100
-"""Deepest accepted nesting of sub-expressions (a chain ``a + b - c`` counts as one level)."""
-MAX_NODES = 2_000
-"""Largest accepted number of expression nodes (names, numbers, operations, calls)."""
-MAX_EXPONENT = 64
-"""Largest magnitude of a ``**`` exponent, which must be a numeric literal."""
-MAX_INT_DIGITS = 15
-"""Most digits in an integer literal."""
-MAX_NAME_LENGTH = 64
-"""Longest accepted user-declared name."""
-_MAX_EXACT_BITS = 4096  # exact rationals this large are far outside float range anyway
-_QUOTE_LENGTH = 80
-# A float literal whose digits before the exponent are not all zero (1e-400, 0.5e-999, 1_0e-400).
-_NONZERO_MANTISSA = re.compile(r"[0-9_.]*[1-9]")
-
-
-def _float_sign(value: float) -> float:
-    return float(value > 0.0) - float(value < 0.0)
-
-
-_FunctionRow = tuple[Callable[[sympy.Expr], sympy.Expr], Callable[[float], float], str]
-# One row per allowed function: its sympy function, its float twin for folding constants, and
-# how to_numba_source writes it (sqrt is printed from the power it becomes).
-_FUNCTION_TABLE: Mapping[str, _FunctionRow] = {
-    "sin": (sympy.sin, math.sin, "math.sin({})"),
-    "cos": (sympy.cos, math.cos, "math.cos({})"),
-    "tan": (sympy.tan, math.tan, "math.tan({})"),
-    "exp": (sympy.exp, math.exp, "math.exp({})"),
-    "log": (sympy.log, math.log, "math.log({})"),
-    "sqrt": (sympy.sqrt, math.sqrt, "math.sqrt({})"),
-    "abs": (sympy.Abs, abs, "abs({})"),
-    "tanh": (sympy.tanh, math.tanh, "math.tanh({})"),
-    "sign": (sympy.sign, _float_sign, "math.tanh(({}) * 1e300 * 1e300)"),
-}
-FUNCTIONS: Mapping[str, Callable[[sympy.Expr], sympy.Expr]] = MappingProxyType(
-    {name: row[0] for name, row in _FUNCTION_TABLE.items()}
+from ..exceptions import ScenarioError
+from ..schema import closest
+from .vocabulary import (
+    _ADDITIVE,
+    _FUNCTION_TABLE,
+    _MAX_EXACT_BITS,
+    _MULTIPLICATIVE,
+    _NONZERO_MANTISSA,
+    _OPERATORS,
+    _REJECTED,
+    CONSTANTS,
+    FUNCTIONS,
+    MAX_DEPTH,
+    MAX_EXPONENT,
+    MAX_INT_DIGITS,
+    MAX_NODES,
+    MAX_TEXT_LENGTH,
+    _character_problem,
+    _quote,
 )
-"""The functions a scenario expression may call, each with exactly one positional argument."""
 
-CONSTANTS: Mapping[str, sympy.Expr] = MappingProxyType({"pi": sympy.pi})
-"""The named constants a scenario expression may use."""
-
-RESERVED_NAMES: frozenset[str] = frozenset([*FUNCTIONS, *CONSTANTS, *keyword.kwlist])
-"""Names that cannot be declared as states, inputs or parameters (``t`` is left to the caller)."""
-
-_REJECTED: Mapping[type[ast.AST], str] = {
-    ast.Attribute: "attribute access",
-    ast.Subscript: "subscripting",
-    ast.Lambda: "a lambda",
-    ast.IfExp: "a conditional expression (... if ... else ...)",
-    ast.Compare: "a comparison",
-    ast.BoolOp: "a boolean operator (and/or)",
-    ast.NamedExpr: "an assignment expression (:=)",
-    ast.JoinedStr: "an f-string",
-    ast.ListComp: "a comprehension",
-    ast.SetComp: "a comprehension",
-    ast.DictComp: "a comprehension",
-    ast.GeneratorExp: "a comprehension",
-    ast.Tuple: "a tuple",
-    ast.List: "a list",
-    ast.Dict: "a dict",
-    ast.Set: "a set",
-    ast.Starred: "starred unpacking",
-}
-_OPERATORS: Mapping[type[ast.AST], str] = {
-    ast.Mod: "%",
-    ast.FloorDiv: "//",
-    ast.MatMult: "@",
-    ast.LShift: "<<",
-    ast.RShift: ">>",
-    ast.BitOr: "|",
-    ast.BitXor: "^",
-    ast.BitAnd: "&",
-    ast.Not: "not",
-    ast.Invert: "~",
-}
-_ADDITIVE = (ast.Add, ast.Sub)
-_MULTIPLICATIVE = (ast.Mult, ast.Div)
+__all__ = ["parse_expression"]
 
 _Built = tuple[sympy.Expr, float | None]
 """A built sub-expression and, when it is constant, its float value."""
-
-
-def _quote(text: str) -> str:
-    """Quote ``text`` for an error message, truncated to about 80 characters."""
-    return repr(text if len(text) <= _QUOTE_LENGTH else text[: _QUOTE_LENGTH - 1] + "…")
-
-
-def _character_problem(text: str, where: str) -> str | None:
-    """Describe the first non-ASCII or control character of ``text``, or return None."""
-    for position, char in enumerate(text, start=1):
-        if char.isascii() and (char.isprintable() or char in "\t\n\r"):
-            continue
-        name = unicodedata.name(char, "")
-        label = f"U+{ord(char):04X}" + (f" ({name})" if name else "")
-        if char.isprintable() and not char.isspace():
-            label = f"{char!r} {label}"
-        kind = "control" if char.isascii() else "non-ASCII"
-        problem = f"contains the {kind} character {label} at {where} {position}"
-        folded = unicodedata.normalize("NFKC", char)
-        if folded != char and folded.isascii() and folded.isprintable():
-            problem += f", which Python would silently read as {folded!r}"
-        if name.startswith("GREEK SMALL LETTER "):
-            problem += f" (spell it {name.rsplit(' ', 1)[-1].lower()!r})"
-        return problem + "; only ASCII letters, digits, spaces and operators are allowed"
-    return None
-
-
-def check_identifier(name: str, *, key: str) -> str:
-    """Validate a user-declared name (a state, input or parameter name).
-
-    Parameters
-    ----------
-    name : str
-        The declared name, e.g. ``"x1"``, ``"theta_1"`` or ``"u"``.
-    key : str
-        Scenario key path of the declaration, named in the error message.
-
-    Returns
-    -------
-    str
-        ``name``, unchanged.
-
-    Raises
-    ------
-    ScenarioError
-        If ``name`` is not a string, is empty, longer than :data:`MAX_NAME_LENGTH`, contains a
-        non-ASCII character (Python would NFKC-normalise ``ｓｉｎ`` to ``sin``), is not a Python
-        identifier, starts with ``_``, or is in :data:`RESERVED_NAMES`.
-    """
-    if not isinstance(name, str):
-        raise ScenarioError(
-            f"{key}: a name must be a string, got {type(name).__name__} {reprlib.repr(name)}"
-        )
-    if not name:
-        problem = "is empty"
-    elif len(name) > MAX_NAME_LENGTH:
-        problem = f"has {len(name)} characters, more than the limit of {MAX_NAME_LENGTH}"
-    elif (char_problem := _character_problem(name, "position")) is not None:
-        problem = char_problem
-    elif not name.isidentifier():
-        problem = "is not an identifier (letters, digits and '_', not starting with a digit)"
-    elif name.startswith("_"):
-        problem = "starts with '_', which is reserved"
-    elif keyword.iskeyword(name):
-        problem = "is a Python keyword"
-    elif name in FUNCTIONS:
-        problem = f"is the name of the function {name}()"
-    elif name in CONSTANTS:
-        problem = f"is the name of the constant {name}"
-    else:
-        return name
-    raise ScenarioError(
-        f"{key}: the name {_quote(name)} {problem}; names must be ASCII identifiers of at most "
-        f"{MAX_NAME_LENGTH} characters, not starting with '_' and not one of "
-        f"{', '.join([*FUNCTIONS, *CONSTANTS])} or a Python keyword, such as x1, theta_1 or u"
-    )
 
 
 def parse_expression(
@@ -579,182 +415,3 @@ def _chain(
         current = current.left
     operands.append((kinds[0](), current))
     return operands[::-1]
-
-
-_ADD, _MUL, _UNARY, _POW, _ATOM = range(5)
-_SOURCE_TEMPLATES: Mapping[object, str] = {
-    function: template for function, _, template in _FUNCTION_TABLE.values()
-} | {sympy.cot: "(1.0/math.tan({}))"}
-_EXACT_FLOAT_INT = 2**53
-_ATOMIC_NAME = re.compile(r"[A-Za-z_]\w*(\[\d+\])?")
-
-
-def to_numba_source(expr: sympy.Expr, names: Mapping[sympy.Symbol, str]) -> str:
-    """Print ``expr`` as a scalar Python expression that numba compiles in nopython mode.
-
-    The source uses only ``math.<function>``, ``abs``, arithmetic and float literals; it needs
-    ``import math`` in the module that compiles it.
-
-    Parameters
-    ----------
-    expr : sympy.Expr
-        A real expression, typically from :func:`parse_expression` or derived from one.
-    names : Mapping[sympy.Symbol, str]
-        Source text for each free symbol, e.g. ``{x1: "x[0]", theta1: "theta[0]", t: "t"}``.
-
-    Returns
-    -------
-    str
-        The source. Floats are printed with :func:`repr` (``float(printed) == value``), exact
-        rationals as ``(29.0/24.0)``, integer powers as ``x**2`` with an int exponent, square
-        roots as ``math.sqrt``, negative powers as ``1.0/(...)``, ``pi`` as ``math.pi``.
-        ``sign(a)`` is printed as ``math.tanh((a) * 1e300 * 1e300)``: exactly +1.0 or -1.0 for
-        every nonzero ``a`` (subnormals and infinities included) and ±0.0 at zero. It evaluates
-        ``a`` once, so nested signs do not double the source per level, but it relies on IEEE
-        evaluation order (do not compile it with ``fastmath=True``), and pure-Python evaluation
-        with numpy scalars warns about the intended overflow.
-
-    Raises
-    ------
-    ValueError
-        If a free symbol of ``expr`` is missing from ``names``, or ``expr`` contains something
-        that cannot be printed (an infinity, a complex number, an unsupported function).
-    """
-    missing = sorted(str(symbol) for symbol in expr.free_symbols - set(names))
-    if missing:
-        raise ValueError(f"to_numba_source: no source name given for the symbols {missing}")
-    return _print(expr, names)[0]
-
-
-def _wrap(printed: tuple[str, int], precedence: int) -> str:
-    source, own = printed
-    return source if own >= precedence else f"({source})"
-
-
-def _print_number(number: sympy.Expr) -> tuple[str, int]:
-    if (
-        number.is_Rational
-        and not number.is_Integer
-        and abs(number.p) <= _EXACT_FLOAT_INT
-        and number.q <= _EXACT_FLOAT_INT
-    ):
-        return f"({float(number.p)!r}/{float(number.q)!r})", _ATOM
-    value = float(number)
-    if not math.isfinite(value):
-        raise ValueError(f"to_numba_source: the constant {number!s} is not a finite float")
-    return (repr(value), _ATOM) if value >= 0 else (f"({value!r})", _ATOM)
-
-
-def _print(expr: sympy.Expr, names: Mapping[sympy.Symbol, str]) -> tuple[str, int]:
-    if expr.is_Symbol:
-        name = names[expr]
-        return name, _ATOM if _ATOMIC_NAME.fullmatch(name) else _ADD
-    if expr is sympy.pi:
-        return "math.pi", _ATOM
-    if expr is sympy.E:
-        return "math.e", _ATOM
-    if expr.is_Number:
-        return _print_number(expr)
-    if expr.is_Add:
-        parts: list[str] = []
-        for term in expr.args:
-            if parts and term.could_extract_minus_sign():
-                parts.append(f"- {_wrap(_print(-term, names), _MUL)}")
-            else:
-                parts.append(("+ " if parts else "") + _wrap(_print(term, names), _MUL))
-        return " ".join(parts), _ADD
-    if expr.is_Mul:
-        return _print_product(expr, names)
-    if expr.is_Pow:
-        return _print_power(expr.base, expr.exp, names)
-    if expr.is_Function and len(expr.args) == 1:
-        template = _SOURCE_TEMPLATES.get(type(expr))
-        if template is not None:
-            return template.format(_print(expr.args[0], names)[0]), _ATOM
-    raise ValueError(f"to_numba_source: cannot print {type(expr).__name__} in {expr}")
-
-
-def _print_product(expr: sympy.Expr, names: Mapping[sympy.Symbol, str]) -> tuple[str, int]:
-    coefficient, rest = expr.as_coeff_Mul()
-    if coefficient == -1:
-        return f"-{_wrap(_print(rest, names), _POW)}", _UNARY
-    numerator: list[str] = []
-    denominator: list[sympy.Expr] = []
-    for factor in sympy.Mul.make_args(expr):
-        if factor.is_Pow and factor.exp.is_Number and factor.exp < 0:
-            denominator.append(sympy.Pow(factor.base, -factor.exp))
-        else:
-            numerator.append(_wrap(_print(factor, names), _MUL))
-    source = "*".join(numerator) if numerator else "1.0"
-    if denominator:
-        source += f"/({'*'.join(_wrap(_print(f, names), _MUL) for f in denominator)})"
-    return source, _MUL
-
-
-def _print_power(
-    base: sympy.Expr, exponent: sympy.Expr, names: Mapping[sympy.Symbol, str]
-) -> tuple[str, int]:
-    if not exponent.is_Number:
-        return f"{_wrap(_print(base, names), _ATOM)}**{_wrap(_print(exponent, names), _ATOM)}", _POW
-    if exponent < 0:
-        return f"1.0/({_print_power(base, -exponent, names)[0]})", _MUL
-    printed_base = _print(base, names)
-    if exponent.is_Integer or (exponent.is_Float and float(exponent).is_integer()):
-        return f"{_wrap(printed_base, _ATOM)}**{int(exponent)}", _POW
-    if float(exponent) == 0.5:
-        return f"math.sqrt({printed_base[0]})", _ATOM
-    if exponent.is_Rational and exponent.q == 2:
-        return f"math.sqrt({printed_base[0]})**{int(exponent.p)}", _POW
-    return f"{_wrap(printed_base, _ATOM)}**{_print_number(exponent)[0]}", _POW
-
-
-_GREEK_LETTERS = """alpha beta gamma delta epsilon zeta eta theta iota kappa lambda mu nu xi pi rho
-sigma tau upsilon phi chi psi omega Gamma Delta Theta Lambda Xi Pi Sigma Upsilon Phi Psi Omega"""
-_GREEK = frozenset(_GREEK_LETTERS.split())
-
-
-def _default_latex_name(name: str) -> str:
-    """LaTeX for a declared name: ``x1 -> x_{1}``, ``theta2 -> \\theta_{2}``, ``xm1 -> x_{m1}``."""
-    head, underscore, tail = name.partition("_")
-    if not underscore:
-        match = re.fullmatch(r"([A-Za-z]+)(\d*)", name)
-        if match is None:
-            return rf"\mathrm{{{name}}}"
-        letters, digits = match.groups()
-        if letters in _GREEK or len(letters) == 1:
-            head, tail = letters, digits
-        elif digits:
-            head, tail = letters[0], letters[1:] + digits
-        else:
-            return rf"\mathrm{{{letters}}}"
-    if head in _GREEK:
-        head = "\\" + head
-    elif len(head) > 1:
-        head = rf"\mathrm{{{head}}}"
-    return f"{head}_{{{tail.replace('_', ',')}}}" if tail else head
-
-
-def to_mathtext(expr: sympy.Expr, names: Mapping[sympy.Symbol, str] | None = None) -> str:
-    """Return LaTeX for ``expr`` that matplotlib's mathtext renders without a TeX installation.
-
-    Parameters
-    ----------
-    expr : sympy.Expr
-        The expression to typeset.
-    names : Mapping[sympy.Symbol, str], optional
-        LaTeX for some or all symbols (e.g. ``{theta1: r"\\hat\\theta_{1}"}``). Any other symbol
-        is typeset from its name: ``x1 -> x_{1}``, ``theta2 -> \\theta_{2}``,
-        ``xm1 -> x_{m1}``, ``theta_hat_1 -> \\theta_{hat,1}``, ``u -> u``.
-
-    Returns
-    -------
-    str
-        The LaTeX, without surrounding ``$``; ``\\operatorname{f}`` is replaced by
-        ``\\mathrm{f}`` (e.g. ``\\mathrm{sign}``), which every mathtext version supports.
-    """
-    given = dict(names or {})
-    symbol_names = {
-        symbol: given.get(symbol, _default_latex_name(str(symbol))) for symbol in expr.free_symbols
-    }
-    latex = sympy.latex(expr, symbol_names=symbol_names)
-    return re.sub(r"\\operatorname\{(\w+)\}", r"\\mathrm{\1}", latex)
