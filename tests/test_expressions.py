@@ -598,19 +598,25 @@ def test_unknown_keyword_arguments_are_rejected() -> None:
 
 
 def test_module_imports_only_sympy_and_the_standard_library() -> None:
-    import mrac_analysis.expressions as module
+    import mrac_analysis.expressions as package
 
-    tree = ast.parse(Path(module.__file__).read_text(encoding="utf-8"))
+    files = sorted(Path(package.__file__).parent.glob("*.py"))
+    assert {f.name for f in files} >= {"__init__.py", "parse.py", "printing.py", "vocabulary.py"}
+    nodes = [node for f in files for node in ast.walk(ast.parse(f.read_text(encoding="utf-8")))]
     imported = {
-        str(node.module if isinstance(node, ast.ImportFrom) else alias.name).split(".")[0]
-        for node in ast.walk(tree)
+        # A relative import (``from ..schema import``) stays inside the package.
+        "mrac_analysis"
+        if isinstance(node, ast.ImportFrom) and node.level
+        else str(node.module if isinstance(node, ast.ImportFrom) else alias.name).split(".")[0]
+        for node in nodes
         if isinstance(node, ast.Import | ast.ImportFrom)
         for alias in node.names
     }
     standard = {"__future__", "ast", "collections", "difflib", "keyword", "math", "re", "reprlib"}
     standard |= {"types", "unicodedata", "warnings"}
     assert imported <= standard | {"sympy", "mrac_analysis"}
-    names = {node.id for node in ast.walk(tree) if isinstance(node, ast.Name)}
-    attributes = {node.attr for node in ast.walk(tree) if isinstance(node, ast.Attribute)}
+    assert "sympy" in imported and "ast" in imported
+    names = {node.id for node in nodes if isinstance(node, ast.Name)}
+    attributes = {node.attr for node in nodes if isinstance(node, ast.Attribute)}
     assert not names & {"eval", "exec", "compile", "__import__", "getattr", "setattr"}
     assert not (names | attributes) & {"sympify", "parse_expr", "lambdify", "S", "literal_eval"}
