@@ -12,10 +12,20 @@ import math
 import re
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from ..io import check_output_file
 
-__all__ = ["SCENARIO_HELP", "add_scenario_argument", "check_output_file"]
+__all__ = [
+    "SCENARIO_HELP",
+    "add_command",
+    "add_out_argument",
+    "add_scenario_argument",
+    "check_output_file",
+    "number_argument",
+    "path_argument",
+    "whole_argument",
+]
 
 _FLOAT = re.compile(r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\s*")
 
@@ -74,6 +84,29 @@ def whole_argument(*, low: int, high: int | None = None) -> Callable[[str], int]
 def add_scenario_argument(parser: argparse.ArgumentParser) -> None:
     """The optional positional SCENARIO argument shared by the commands."""
     parser.add_argument("scenario", nargs="?", default=None, help=SCENARIO_HELP)
+
+
+def add_command(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser],
+    name: str,
+    *,
+    help: str,
+    description: str,
+    handler: Callable[[argparse.Namespace], int],
+    scenario: bool = True,
+) -> argparse.ArgumentParser:
+    """Register subcommand ``name`` with its ``handler``, and the SCENARIO argument unless
+    ``scenario`` is False; the caller adds the command's own options to the parser returned."""
+    parser = sub.add_parser(name, help=help, description=description)
+    if scenario:
+        add_scenario_argument(parser)
+    parser.set_defaults(handler=handler)
+    return parser
+
+
+def add_out_argument(parser: argparse.ArgumentParser, help: str, **kwargs: Any) -> None:
+    """The ``--out`` file (or directory) option: a name checked by :func:`path_argument`."""
+    parser.add_argument("--out", type=path_argument, default=None, help=help, **kwargs)
 
 
 def path_argument(text: str) -> Path:

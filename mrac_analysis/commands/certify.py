@@ -8,21 +8,22 @@ import sys
 from typing import TYPE_CHECKING
 
 from ..exceptions import NonFiniteSimulationError
-from . import add_scenario_argument, number_argument
+from . import add_command, number_argument
 
 if TYPE_CHECKING:
     from ..design import Design
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = add_command(
+        sub,
         "certify",
         help="structure, Lyapunov P, LMI, PE and decrease certificates",
         description="Exit 0 exactly when every certificate that counts verified: Lyapunov, "
         "LMI and decrease, and persistent excitation with --require-pe; 1 when one did not "
         "(or the nominal run diverged), 2 for bad input.",
+        handler=run,
     )
-    add_scenario_argument(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.add_argument(
         "--solver",
@@ -43,7 +44,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="exit 1 unless the PE certificate verified (persistently exciting and confirmed "
         "by the cross-check)",
     )
-    p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import argparse
 
-from . import number_argument, path_argument
+from . import add_command, number_argument, path_argument
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = add_command(
+        sub,
         "compare",
         help="per-column max |difference| of two runs in the CSV schema",
         description="Exit 1 when any column differs by more than --atol.",
+        handler=run,
+        scenario=False,
     )
     p.add_argument("a", type=path_argument, help="first CSV file")
     p.add_argument("b", type=path_argument, help="second CSV file")
@@ -21,7 +24,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=1e-9,
         help="absolute tolerance, a finite number >= 0 (default 1e-9)",
     )
-    p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -4,19 +4,19 @@ from __future__ import annotations
 
 import argparse
 
-from . import add_scenario_argument, check_output_file, path_argument
+from . import add_command, add_out_argument, check_output_file
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = add_command(
+        sub,
         "simulate",
         help="simulate a scenario and write the seed-schema CSV",
         description="Simulate the closed loop and print, like the seed programs, "
         "the final tracking-error norm and parameter estimates.",
+        handler=run,
     )
-    add_scenario_argument(p)
-    p.add_argument("--out", type=path_argument, default=None, help="CSV file to write (atomically)")
-    p.set_defaults(handler=run)
+    add_out_argument(p, "CSV file to write (atomically)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -6,28 +6,23 @@ import argparse
 import sys
 from typing import Any
 
-from . import (
-    add_scenario_argument,
-    check_output_file,
-    number_argument,
-    path_argument,
-    whole_argument,
-)
+from . import add_command, add_out_argument, check_output_file, number_argument, whole_argument
 
 MAX_TIMEOUT_S = 86_400.0
 """Longest wait for a Dask scheduler (``--timeout``): one day."""
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser(
+    p = add_command(
+        sub,
         "sweep",
         help="vary scenario keys over a grid or at random; one CSV row per run",
         description="Run the scenario for every grid point and random draw, locally on all "
         "cores or on a Dask cluster, and write one row per run: the varied values, the run "
         "metrics and a status ('ok' or 'non-finite at t=...'). Exit 0 when the sweep ran (even "
         "if some runs went non-finite: they are rows), 2 for bad input.",
+        handler=run,
     )
-    add_scenario_argument(p)
     p.add_argument(
         "--grid",
         action="append",
@@ -44,28 +39,23 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="random values of a key per run: uniform(a,b) or normal(m,s), e.g. "
         "plant.parameters.theta1=normal(1.2,0.2) or plant.initial_state[0]=uniform(-1,1)",
     )
-    p.add_argument(
+    _whole(
+        p,
         "--runs",
-        type=whole_argument(low=1),
-        default=None,
-        metavar="N",
-        help="random draws per grid point, a whole number >= 1 (default 100 with --vary; the "
+        "N",
+        "random draws per grid point, a whole number >= 1 (default 100 with --vary; the "
         "sweep's work limit bounds runs x steps)",
     )
-    p.add_argument(
+    _whole(
+        p,
         "--seed",
-        type=whole_argument(low=0, high=2**64 - 1),
+        "S",
+        "random seed, a whole number from 0 to 2**64 - 1 (default 0)",
+        low=0,
+        high=2**64 - 1,
         default=0,
-        metavar="S",
-        help="random seed, a whole number from 0 to 2**64 - 1 (default 0)",
     )
-    p.add_argument(
-        "--jobs",
-        type=whole_argument(low=1),
-        default=None,
-        metavar="J",
-        help="local threads (default: all cores)",
-    )
+    _whole(p, "--jobs", "J", "local threads (default: all cores)")
     p.add_argument(
         "--scheduler",
         default=None,
@@ -73,12 +63,11 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="run on an existing Dask cluster, e.g. tcp://host:8786 (needs mrac-analysis"
         "[distributed])",
     )
-    p.add_argument(
+    _whole(
+        p,
         "--chunk-size",
-        type=whole_argument(low=1),
-        default=None,
-        metavar="C",
-        help="runs per task (default: a few tasks per worker thread); results do not depend on it",
+        "C",
+        "runs per task (default: a few tasks per worker thread); results do not depend on it",
     )
     p.add_argument(
         "--timeout",
@@ -87,14 +76,27 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         metavar="SECONDS",
         help="seconds to wait for the scheduler, > 0 and at most a day (default 5)",
     )
-    p.add_argument(
-        "--out",
-        type=path_argument,
-        default=None,
-        help="CSV file to write (atomically); default stdout",
-    )
+    add_out_argument(p, "CSV file to write (atomically); default stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(handler=run)
+
+
+def _whole(
+    parser: argparse.ArgumentParser,
+    flag: str,
+    metavar: str,
+    help: str,
+    *,
+    low: int = 1,
+    high: int | None = None,
+    default: int | None = None,
+) -> None:
+    parser.add_argument(
+        flag,
+        type=whole_argument(low=low, high=high),
+        default=default,
+        metavar=metavar,
+        help=help,
+    )
 
 
 class _Progress:

@@ -7,11 +7,12 @@ import tomllib
 from typing import Any
 
 from ..exceptions import ScenarioError
-from . import add_scenario_argument, check_output_file, path_argument
+from . import add_command, add_out_argument, check_output_file
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser(
+    p = add_command(
+        sub,
         "variants",
         help="compare adaptive laws (gradient, projection, sigma, e-mod, dead-zone, ...)",
         description="Run the scenario once per adaptive law and print peak, final and RMS "
@@ -21,8 +22,8 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "them inline (values in TOML syntax, e.g. projection:bound=2 or "
         "'projection:lower=[-2,-2],upper=[2,2]'). A run that becomes non-finite is a row with "
         "its status. Exit 0 when the table is printed, 2 for bad input.",
+        handler=run,
     )
-    add_scenario_argument(p)
     p.add_argument(
         "--laws",
         nargs="+",
@@ -31,8 +32,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="laws to compare, NAME or NAME:KEY=VALUE,... (default: the scenario's "
         "[experiments.variants] laws, else gradient projection sigma e-mod dead-zone)",
     )
-    p.add_argument("--out", type=path_argument, default=None, help="CSV file to write (atomically)")
-    p.set_defaults(handler=run)
+    add_out_argument(p, "CSV file to write (atomically)")
 
 
 def _entry(text: str) -> str:

@@ -28,45 +28,27 @@ _ADDRESS = re.compile(r"[a-z][a-z0-9+.-]*://[!-~]+")  # printable ASCII, no spac
 
 @dataclass(frozen=True)
 class ArgumentNames:
-    """How a caller spells each argument of a sweep, and how it writes a grid and a draw."""
+    """How a caller spells a sweep's arguments: as flags (``--chunk-size``) or as Python keyword
+    arguments (``chunk_size``), and how it writes a grid and a draw."""
 
-    grid: str
-    vary: str
-    runs: str
-    seed: str
-    jobs: str
-    scheduler: str
-    chunk_size: str
-    timeout: str
+    flags: bool
     grid_example: str
     vary_example: str
 
+    def __call__(self, argument: str) -> str:
+        """The name of ``argument`` (a keyword of :func:`~mrac_analysis.sweep.sweep`)."""
+        return "--" + argument.replace("_", "-") if self.flags else argument
+
 
 PYTHON_NAMES = ArgumentNames(
-    grid="grid",
-    vary="vary",
-    runs="runs",
-    seed="seed",
-    jobs="jobs",
-    scheduler="scheduler",
-    chunk_size="chunk_size",
-    timeout="timeout",
+    flags=False,
     grid_example="grid={KEY: [V1, V2, ...]}",
     vary_example="vary={KEY: 'uniform(a,b)'}",
 )
 """The names of :func:`~mrac_analysis.sweep.sweep`'s keyword arguments."""
 
 CLI_NAMES = ArgumentNames(
-    grid="--grid",
-    vary="--vary",
-    runs="--runs",
-    seed="--seed",
-    jobs="--jobs",
-    scheduler="--scheduler",
-    chunk_size="--chunk-size",
-    timeout="--timeout",
-    grid_example="--grid KEY=V1,V2,...",
-    vary_example="--vary KEY=...",
+    flags=True, grid_example="--grid KEY=V1,V2,...", vary_example="--vary KEY=..."
 )
 """The flags of ``mrac-analysis sweep``."""
 
@@ -95,7 +77,7 @@ def check_arguments(
     """
     for key, values in grid:
         if isinstance(values, (str, bytes)) or len(values) == 0:
-            raise ScenarioError(f"{names.grid} {key}: expected a non-empty list of values")
+            raise ScenarioError(f"{names('grid')} {key}: expected a non-empty list of values")
     if not grid and not vary:
         raise ScenarioError(
             f"sweep: nothing to vary; give {names.grid_example} or {names.vary_example}"
@@ -103,32 +85,34 @@ def check_arguments(
     if runs is None:
         runs = 100 if vary else 1
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
-        raise ScenarioError(f"{names.runs}: expected a whole number >= 1, got {runs!r}")
+        raise ScenarioError(f"{names('runs')}: expected a whole number >= 1, got {runs!r}")
     if runs > 1 and not vary:
         raise ScenarioError(
-            f"{names.runs}: repeats random draws; without {names.vary} every run is the same"
+            f"{names('runs')}: repeats random draws; without {names('vary')} every run is the same"
         )
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
         raise ScenarioError(
-            f"{names.seed}: expected a whole number from 0 to 2**64 - 1, got {quote(seed)}"
+            f"{names('seed')}: expected a whole number from 0 to 2**64 - 1, got {quote(seed)}"
         )
     if scheduler is not None and not _ADDRESS.fullmatch(scheduler):
         raise ScenarioError(
-            f"{names.scheduler}: {quote(scheduler)} is not a scheduler address such as "
+            f"{names('scheduler')}: {quote(scheduler)} is not a scheduler address such as "
             "tcp://host:8786"
         )
     threads = jobs if jobs is not None else (os.cpu_count() or 1)
     if threads < 1:
-        raise ScenarioError(f"{names.jobs}: expected a whole number >= 1, got {jobs!r}")
+        raise ScenarioError(f"{names('jobs')}: expected a whole number >= 1, got {jobs!r}")
     if chunk_size is not None and chunk_size < 1:
-        raise ScenarioError(f"{names.chunk_size}: expected a whole number >= 1, got {chunk_size!r}")
+        raise ScenarioError(
+            f"{names('chunk_size')}: expected a whole number >= 1, got {chunk_size!r}"
+        )
     if (
         isinstance(timeout, bool)
         or not isinstance(timeout, (int, float))
         or not (math.isfinite(timeout) and timeout > 0)
     ):
         raise ScenarioError(
-            f"{names.timeout}: expected a finite number of seconds > 0, got {timeout!r}"
+            f"{names('timeout')}: expected a finite number of seconds > 0, got {timeout!r}"
         )
     if out is not None:
         check_output_file(out)
@@ -136,7 +120,7 @@ def check_arguments(
     for key in [key for key, _ in grid] + [key for key, _ in vary]:
         if key in seen:
             raise ScenarioError(
-                f"{key}: varied twice (give each key once, in {names.grid} or {names.vary})"
+                f"{key}: varied twice (give each key once, in {names('grid')} or {names('vary')})"
             )
         seen.add(key)
     return runs, threads
