@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
-from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from abc import ABC
+from dataclasses import dataclass, fields
 from fractions import Fraction
 from typing import Any
 
@@ -69,9 +69,11 @@ class Certificate(ABC):
         """Short human name of the certificate."""
         return type(self).__name__
 
-    @abstractmethod
     def details(self) -> dict[str, Any]:
-        """Certificate-specific fields, JSON-ready after :func:`to_jsonable`."""
+        """Certificate-specific fields, JSON-ready after :func:`to_jsonable`: the subclass's own
+        dataclass fields, in their order (override to convert or add one)."""
+        shared = {field.name for field in fields(Certificate)}
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in shared}
 
     def to_dict(self) -> dict[str, Any]:
         """All fields as a JSON-ready dictionary."""

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -74,16 +73,6 @@ class DecreaseCertificate(Certificate):
     drop: float
     dissipation_gap: float
     tolerance: float
-
-    def details(self) -> dict[str, Any]:
-        return {
-            "max_increase": self.max_increase,
-            "max_increase_time": self.max_increase_time,
-            "dissipation": self.dissipation,
-            "drop": self.drop,
-            "dissipation_gap": self.dissipation_gap,
-            "tolerance": self.tolerance,
-        }
 
     def __str__(self) -> str:
         extra = [

@@ -166,20 +166,6 @@ class LMICertificate(Certificate):
     eps: float
     condition_number: float
 
-    def details(self) -> dict[str, Any]:
-        return {
-            "status": self.status,
-            "solver": self.solver,
-            "feasible": self.feasible,
-            "P": self.P,
-            "decay_rate": self.decay_rate,
-            "spectral_abscissa": self.spectral_abscissa,
-            "eig_P": self.eig_P,
-            "eig_lmi": self.eig_lmi,
-            "eps": self.eps,
-            "condition_number": self.condition_number,
-        }
-
     def __str__(self) -> str:
         extra = [
             f"  status:  {self.status} ({self.solver})",

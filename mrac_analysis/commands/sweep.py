@@ -11,6 +11,9 @@ from . import add_command, add_out_argument, check_output_file, number_argument,
 MAX_TIMEOUT_S = 86_400.0
 """Longest wait for a Dask scheduler (``--timeout``): one day."""
 
+_SWEEP_FLAGS = ("runs", "seed", "jobs", "scheduler", "chunk_size", "timeout")
+"""The flags that are keyword arguments of :func:`mrac_analysis.sweep.sweep` of the same name."""
+
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = add_command(
@@ -133,32 +136,12 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_output_file(args.out)
     design = load_scenario(args.scenario)
-    check_arguments(
-        grid,
-        vary,
-        runs=args.runs,
-        seed=args.seed,
-        jobs=args.jobs,
-        scheduler=args.scheduler,
-        chunk_size=args.chunk_size,
-        timeout=args.timeout,
-        names=CLI_NAMES,
-    )
+    # The flags the sweep takes as they are: checked here to name the flags, then passed on.
+    options = {name: getattr(args, name) for name in _SWEEP_FLAGS}
+    check_arguments(grid, vary, **options, names=CLI_NAMES)
     progress = _Progress(not args.quiet)
     try:
-        table = sweep(
-            design,
-            grid=grid,
-            vary=vary,
-            runs=args.runs,
-            seed=args.seed,
-            jobs=args.jobs,
-            scheduler=args.scheduler,
-            chunk_size=args.chunk_size,
-            timeout=args.timeout,
-            progress=progress,
-            out=args.out,
-        )
+        table = sweep(design, grid=grid, vary=vary, **options, progress=progress, out=args.out)
     except ImportError as exc:
         raise ScenarioError(str(exc)) from None
     finally:

@@ -1,7 +1,8 @@
 """What a scenario expression may contain: the limits, functions, constants and declared names.
 
-The vocabulary of :mod:`mrac_analysis.expressions`: the parser builds from it, the printers write
-its functions, and :func:`check_identifier` validates the names a scenario declares.
+The vocabulary of :mod:`mrac_analysis.expressions` (whose ``__all__`` lists the public names):
+the parser builds from it, the printers write its functions, and :func:`check_identifier`
+validates the names a scenario declares.
 """
 
 from __future__ import annotations
@@ -18,19 +19,6 @@ from types import MappingProxyType
 import sympy
 
 from ..exceptions import ScenarioError
-
-__all__ = [
-    "CONSTANTS",
-    "FUNCTIONS",
-    "MAX_DEPTH",
-    "MAX_EXPONENT",
-    "MAX_INT_DIGITS",
-    "MAX_NAME_LENGTH",
-    "MAX_NODES",
-    "MAX_TEXT_LENGTH",
-    "RESERVED_NAMES",
-    "check_identifier",
-]
 
 MAX_TEXT_LENGTH = 10_000
 """Longest accepted expression text, in characters."""
