@@ -183,23 +183,29 @@ def _number(value: complex) -> str:
     return f"{value.real:.6g}{value.imag:+.6g}j"
 
 
+def _mode(check: ModeCheck, what: str) -> tuple[str, str]:
+    """``("<what> eigenvalue <lambda>", "<lambda dt>")`` as the messages write them."""
+    return f"{what} eigenvalue {_number(check.eigenvalue)}", _number(check.z)
+
+
 def _refusal(check: ModeCheck, dt: float, what: str) -> str:
+    mode, z = _mode(check, what)
     return (
-        f"simulation.dt: dt = {dt:g} puts {what} eigenvalue {_number(check.eigenvalue)} at "
-        f"lambda*dt = {_number(check.z)}, outside RK4's stability region (|R(lambda dt)| = "
-        f"{abs(complex(rk4_growth(check.z))):.4g} > 1), where RK4 makes a decaying mode grow. "
-        f"The largest stable dt for this eigenvalue is {check.largest_stable_dt:.6g} "
-        f"(|lambda dt| <= {check.largest_stable_dt * abs(check.eigenvalue):.10g} along its "
-        "direction); use a smaller simulation.dt"
+        f"simulation.dt: dt = {dt:g} puts {mode} at lambda*dt = {z}, outside RK4's stability "
+        f"region (|R(lambda dt)| = {abs(complex(rk4_growth(check.z))):.4g} > 1), where RK4 "
+        "makes a decaying mode grow. The largest stable dt for this eigenvalue is "
+        f"{check.largest_stable_dt:.6g} (|lambda dt| <= "
+        f"{check.largest_stable_dt * abs(check.eigenvalue):.10g} along its direction); use a "
+        "smaller simulation.dt"
     )
 
 
 def _inaccuracy(check: ModeCheck, dt: float, what: str) -> str:
+    mode, z = _mode(check, what)
     return (
-        f"simulation.dt: dt = {dt:g} integrates {what} eigenvalue {_number(check.eigenvalue)} "
-        f"(lambda*dt = {_number(check.z)}) inaccurately: RK4's relative error of that mode over "
-        f"its lifetime is about {check.error:.2g} (accepted: {ACCURACY_TOLERANCE:g}); "
-        f"dt <= {check.accurate_dt:.3g} keeps it below"
+        f"simulation.dt: dt = {dt:g} integrates {mode} (lambda*dt = {z}) inaccurately: RK4's "
+        f"relative error of that mode over its lifetime is about {check.error:.2g} (accepted: "
+        f"{ACCURACY_TOLERANCE:g}); dt <= {check.accurate_dt:.3g} keeps it below"
     )
 
 
