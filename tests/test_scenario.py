@@ -183,3 +183,91 @@ def test_design_with_edits_and_validates(lesson):
         design_with(lesson, {"plant.parameters.theta3": 1.0})
     with pytest.raises(ScenarioError, match="positive definite"):
         design_with(lesson, {"adaptation.gamma": [-2, 2]})
+
+
+# --- the schema: one table of keys, one walker of dotted keys --------------------------------
+
+
+def test_law_options_are_every_registered_option_once():
+    from mrac_analysis.laws import LAWS
+    from mrac_analysis.schema import law_options, table_keys
+
+    expected = set()
+    for cls in LAWS.values():
+        expected.update(cls.options)
+    options = law_options(LAWS)
+    assert set(options) == expected and len(options) == len(expected)
+    assert list(options) == sorted(options)
+    assert {"sigma", "bound"} <= expected  # the sigma-modification and projection laws
+    assert table_keys("adaptation", LAWS)[:4] == ("law", "gamma", "Q", "initial_estimate")
+    assert table_keys("command", LAWS) == ("r",)
+
+
+@pytest.mark.parametrize(
+    "dotted",
+    [
+        "adaptation.gama",
+        "plnt.initial_state",
+        "plant.parameters.theta3",
+        "command.r.x",
+        "uncertainty.noise.std",
+        "",
+        "adaptation..gamma",
+    ],
+)
+def test_check_key_refuses_what_design_with_refuses_with_the_same_message(lesson, dotted):
+    from mrac_analysis.laws import LAWS
+    from mrac_analysis.schema import check_key
+
+    before = copy.deepcopy(lesson.document)
+    with pytest.raises(ScenarioError) as by_edit:
+        design_with(lesson, {dotted: 1.0})
+    with pytest.raises(ScenarioError) as by_check:
+        check_key(lesson.document, dotted, LAWS)
+    assert str(by_check.value) == str(by_edit.value)
+    assert lesson.document == before
+
+
+@pytest.mark.parametrize(
+    ("dotted", "expected"),
+    [
+        ("plant.parameters.theta1", ("plant.parameters", "theta1")),
+        ("adaptation.sigma", ("adaptation", "sigma")),
+        ("actuator.limit", ("actuator", "limit")),  # no [actuator] in the lesson: created by edits
+        ("name", ("", "name")),
+    ],
+)
+def test_check_key_splits_a_valid_key_and_changes_nothing(lesson, dotted, expected):
+    from mrac_analysis.laws import LAWS
+    from mrac_analysis.schema import check_key
+
+    before = copy.deepcopy(lesson.document)
+    assert "actuator" not in before
+    assert check_key(lesson.document, dotted, LAWS) == expected
+    assert lesson.document == before
+
+
+def test_set_key_creates_a_missing_table_and_checks_the_leaf():
+    from mrac_analysis.laws import LAWS
+    from mrac_analysis.schema import set_key
+
+    document = {"plant": {"parameters": {"theta1": 1.0}}}
+    set_key(document, "actuator.limit", 2.0, LAWS)
+    set_key(document, "plant.parameters.theta1", 3.0, LAWS)
+    assert document == {"plant": {"parameters": {"theta1": 3.0}}, "actuator": {"limit": 2.0}}
+    with pytest.raises(ScenarioError, match=r"actuator\.limt: unknown key .*did you mean 'limit'"):
+        set_key(document, "actuator.limt", 1.0, LAWS)
+
+
+def test_expand_indexed_edits_one_entry_of_a_list_without_touching_the_document():
+    from mrac_analysis.schema import expand_indexed, indexed_key
+
+    document = {"plant": {"initial_state": [1.0, 2.0, 3.0]}}
+    changes = expand_indexed(
+        document, {"plant.initial_state[0]": 9.0, "plant.initial_state[2]": 7.0, "a.b": 1}
+    )
+    assert changes == {"plant.initial_state": [9.0, 2.0, 7.0], "a.b": 1}
+    assert document == {"plant": {"initial_state": [1.0, 2.0, 3.0]}}
+    assert indexed_key("x.y[12]") == ("x.y", 12) and indexed_key("x.y") == ("x.y", None)
+    with pytest.raises(ScenarioError, match=r"plant\.initial_state has 3 entries"):
+        expand_indexed(document, {"plant.initial_state[3]": 0.0})

@@ -15,7 +15,7 @@ from collections.abc import Collection, Mapping
 import sympy
 
 from ..exceptions import ScenarioError
-from ..schema import closest
+from ..schema import suggestion
 from .vocabulary import (
     _ADDITIVE,
     _FUNCTION_TABLE,
@@ -264,8 +264,7 @@ class _Builder:
 
     def suggest(self, name: str) -> str:
         choices = [*self.symbols, *FUNCTIONS, *CONSTANTS]
-        match = closest(name, choices)
-        return f" (did you mean {match!r}?)" if match else ""
+        return suggestion(name, choices, style="()")
 
     def sum(self, node: ast.BinOp) -> _Built:
         terms: list[sympy.Expr] = []
