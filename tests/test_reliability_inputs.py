@@ -518,7 +518,7 @@ def test_pe_window_in_the_scenario_is_bounded_at_load(write):
 def test_the_sweep_api_refuses_a_bad_timeout():
     design = ma.load_scenario()
     for timeout in (-1.0, 0.0, float("nan"), float("inf"), "5"):
-        with pytest.raises(ScenarioError, match="--timeout"):
+        with pytest.raises(ScenarioError, match=r"^timeout: expected a finite number of seconds"):
             sweep(design, grid={"adaptation.gamma": [2]}, timeout=timeout)  # type: ignore[arg-type]
 
 
