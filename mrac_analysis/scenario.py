@@ -28,6 +28,9 @@ from .laws import LAWS, law_from_options
 from .limits import KEYS as LIMIT_KEYS
 from .limits import check_model_size, check_run, check_steps, limits_from_table
 from .reference import ReferenceModel, ideal_gains
+from .scenario_tables import command_expression
+from .scenario_tables import expression_text as _expression_text
+from .scenario_tables import string as _string
 from .schema import check_keys, dotted_parts, unknown_key_error
 from .structure import analyse_structure
 from .validation import (
@@ -129,36 +132,6 @@ def _required(table: str, value: Mapping[str, Any], key: str) -> Any:
     if key not in value:
         raise ScenarioError(f"{_path(table, key)}: required key is missing")
     return value[key]
-
-
-def _string(value: Any, *, key: str) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(f"{key}: expected a string, got {describe(value)}")
-    return value
-
-
-def _expression_text(value: Any, *, key: str) -> str:
-    """Expressions are strings; plain numbers are accepted and written as their repr."""
-    if isinstance(value, bool):
-        raise ScenarioError(f"{key}: expected an expression string, got {describe(value)}")
-    if isinstance(value, (int, float)):
-        return repr(as_number(value, key=key))
-    return _string(value, key=key)
-
-
-def command_expression(value: Any, *, key: str, symbols: Mapping[str, sympy.Symbol]) -> sympy.Expr:
-    """A command ``r(t)``: an expression (or a plain number) of time ``t`` only.
-
-    ``symbols`` are the names the scenario defines (so that a state in a command is reported as
-    "depends on time only", not as an unknown name).
-    """
-    return parse_expression(
-        _expression_text(value, key=key),
-        key=key,
-        symbols=symbols,
-        allowed=(TIME.name,),
-        rule="the command may depend on time 't' only",
-    )
 
 
 def _string_list(value: Any, *, key: str) -> list[str]:

@@ -242,18 +242,18 @@ def test_figure_text_is_never_parsed_as_mathtext(text):
     """plain_text escapes every '$': matplotlib shows the string as typed (the bad mathtext
     of title_mathtext_crash.toml raised ParseSyntaxException, the nested braces of
     title_mathtext_recursion.toml RecursionError, both as "internal error", exit 1)."""
-    from mrac_analysis.report import figures
+    from mrac_analysis.report import style
 
-    page = figures.unavailable_page("variants", text)
+    page = style.unavailable_page("variants", text)
     assert _squash(text) in _squash(_render(page))
-    subtitle = text[: figures.SUBTITLE_LENGTH]
-    assert _squash(subtitle) in _squash(_render(figures._page("title", subtitle)))
+    subtitle = text[: style.SUBTITLE_LENGTH]
+    assert _squash(subtitle) in _squash(_render(style.new_page("title", subtitle)))
 
 
 def test_plain_text_is_plain_for_matplotlib():
     from matplotlib.text import Text
 
-    from mrac_analysis.report.figures import plain_text
+    from mrac_analysis.report.style import plain_text
 
     for param in MATHTEXT:
         text = param.values[0]
@@ -677,7 +677,7 @@ PROPERTY = settings(max_examples=300, deadline=None)
 def test_plain_text_is_never_mathtext(text):
     from matplotlib.text import Text
 
-    from mrac_analysis.report.figures import plain_text
+    from mrac_analysis.report.style import plain_text
 
     escaped = plain_text(text)
     assert Text(text=escaped)._preprocess_math(escaped) == (text, False)

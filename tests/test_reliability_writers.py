@@ -41,7 +41,13 @@ import mrac_analysis as ma
 from mrac_analysis import io as mio
 from mrac_analysis.cli import main
 from mrac_analysis.exceptions import ScenarioError
-from mrac_analysis.report import REPORT_FILES, ExperimentsConfig, build_report, run_experiments
+from mrac_analysis.report import (
+    REPORT_FILES,
+    ExperimentsConfig,
+    build_report,
+    run_experiments,
+    staging,
+)
 from mrac_analysis.report import build as build_module
 from mrac_analysis.scenario import scenario_text
 
@@ -407,7 +413,7 @@ def test_the_report_layout_is_four_links_into_one_version(quick, tmp_path):
     out = tmp_path / "out"
     result = quick(out)
     current = os.readlink(out / ".current")
-    assert build_module._VERSION.fullmatch(current)
+    assert staging.VERSION_PATTERN.fullmatch(current)
     for name in REPORT_FILES:
         assert os.readlink(out / name) == f".current/{name}"
         assert (out / current / name).is_file()
@@ -505,7 +511,7 @@ def _die_at(step: int, action: Callable[[], None]) -> int:
 
 
 def _staged_version(out: Path, word: str) -> Path:
-    version = build_module._new_version(out)
+    version = staging.new_version(out)
     for name in REPORT_FILES:
         (version / name).write_text(f"{word} {name}\n")
     return version
@@ -527,19 +533,19 @@ def test_a_kill_at_any_step_of_the_switch_leaves_the_old_or_the_new_report(tmp_p
         if previous == "plain files":
             old = _plain_old_report(out)
         elif previous == "links":
-            build_module._switch(out, _staged_version(out, "old"))
+            staging.switch(out, _staged_version(out, "old"))
             old = build_module.report_contents(out)
         else:
             old = build_module.report_contents(out)
         staged = _staged_version(out, "new")
         new = _new_contents(staged)
-        code = _die_at(step, lambda out=out, staged=staged: build_module._switch(out, staged))
+        code = _die_at(step, lambda out=out, staged=staged: staging.switch(out, staged))
         assert code in (KILLED, 0)
         shown = build_module.report_contents(out)
         assert shown in (old, new), f"mixed report after a kill at step {step}"
         # The next run cleans up after the killed one, showing the same report.
-        with build_module._locked(out):
-            build_module._remove_stale(out)
+        with staging.locked(out):
+            staging.remove_stale(out)
         assert build_module.report_contents(out) == shown
         assert _leftovers(out) == []
         if code == 0:
@@ -623,7 +629,7 @@ def test_the_interrupted_message_says_what_is_true(quick, tmp_path, monkeypatch,
 def test_stale_versions_are_removed_only_when_provably_ours(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
-    build_module._switch(out, _staged_version(out, "current"))
+    staging.switch(out, _staged_version(out, "current"))
     shown = build_module.report_contents(out)
     stale = _staged_version(out, "killed")
     (out / ".link-0123abcd").symlink_to(".current/report.pdf")
@@ -632,8 +638,8 @@ def test_stale_versions_are_removed_only_when_provably_ours(tmp_path):
     elsewhere.mkdir()
     (elsewhere / "keep.txt").write_text("keep")
     (out / ".v-89abcdef").symlink_to(elsewhere)  # the pattern, but a link: never followed
-    with build_module._locked(out):
-        build_module._remove_stale(out)
+    with staging.locked(out):
+        staging.remove_stale(out)
     assert not stale.exists() and not (out / ".link-0123abcd").is_symlink()
     assert (out / ".v-userdir").is_dir() and (elsewhere / "keep.txt").read_text() == "keep"
     assert build_module.report_contents(out) == shown

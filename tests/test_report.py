@@ -22,16 +22,21 @@ import mrac_analysis as ma
 from mrac_analysis.cli import main
 from mrac_analysis.exceptions import NonFiniteSimulationError, ScenarioError
 from mrac_analysis.experiments import excitation_study, gain_sweep
+from mrac_analysis.experiments.sample_period import SamplePeriodStudy
 from mrac_analysis.report import (
     REPORT_FILES,
     SUMMARY_COLUMNS,
     ExperimentsConfig,
     build_report,
     experiments_config,
-    figures,
     parse_experiments,
+    staging,
+    typeset,
 )
 from mrac_analysis.report import build as build_module
+from mrac_analysis.report.pages import gain_sweep as gain_sweep_pages
+from mrac_analysis.report.pages import nominal as nominal_pages
+from mrac_analysis.report.pages import title as title_pages
 from mrac_analysis.scenario import design_with, scenario_text
 
 SHORT = 10.0
@@ -242,7 +247,9 @@ def test_excitation_rows_show_tracking_without_parameter_convergence(report: Any
 def test_page_five_sentence_is_computed_from_the_results(report: Any) -> None:
     results = report.results
     zero = results.tables["excitation"].rows[1]
-    sentence = figures.convergence_sentence(results.nominal, results.certificates.excitation, zero)
+    sentence = nominal_pages.convergence_sentence(
+        results.nominal, results.certificates.excitation, zero
+    )
     final_e = results.nominal.tracking_error_norm[-1]
     assert f"{final_e:.3g}" in sentence
     assert f"{zero['final_parameter_error']:.3g}" in sentence
@@ -340,7 +347,7 @@ def test_interrupted_run_leaves_the_previous_report(
     def interrupted(*args: Any, **kwargs: Any) -> Any:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(figures, "gain_sweep_page", interrupted)
+    monkeypatch.setattr(gain_sweep_pages, "gain_sweep_page", interrupted)
     changed = design_with(short_design, {"adaptation.gamma": [9, 9]})
     with pytest.raises(KeyboardInterrupt):
         build_report(changed, out, experiments=config)
@@ -371,10 +378,10 @@ def test_concurrent_runs_are_serialised_by_the_lock(tmp_path: Path) -> None:
     entered = threading.Event()
 
     def second() -> None:
-        with build_module._locked(out):
+        with staging.locked(out):
             entered.set()
 
-    with build_module._locked(out):
+    with staging.locked(out):
         worker = threading.Thread(target=second)
         worker.start()
         time.sleep(0.3)
@@ -522,7 +529,7 @@ def test_a_broken_study_module_is_an_error_not_a_page(
     def missing(*args: Any, **kwargs: Any) -> Any:
         raise ImportError("no module named sample_period", name="sample_period")
 
-    monkeypatch.setattr(build_module, "_run_sample_period", missing)
+    monkeypatch.setattr(SamplePeriodStudy, "run", missing)
     with pytest.raises(ImportError, match="no module named sample_period"):
         build_report(
             short_design, tmp_path / "out", experiments=ExperimentsConfig(run=("sample_period",))
@@ -607,7 +614,7 @@ def test_title_page_control_law_keeps_the_lessons_order(
     # The certificates of the lesson itself: same Am and Q, so the same P, and no kernel to
     # compile for the plant with h (the page's control law does not depend on them).
     certificates = ma.certify(design_with(lesson, {"simulation.t_final": 2.0}))
-    figure = figures.title_page(design, certificates, {})
+    figure = title_pages.title_page(design, certificates, {})
     laws = [t.get_text() for t in figure.texts if t.get_text().startswith("$u = ")]
     assert laws == [
         r"$u = -4 x_{1} - 3 x_{2} + 4 r"
@@ -621,4 +628,4 @@ def test_title_page_control_law_keeps_the_lessons_order(
     if known:
         expected -= x1**3
     assert sympy.expand(law - expected) == 0
-    assert figures._ordered_sum((), {}) == "0"
+    assert typeset.ordered_sum((), {}) == "0"

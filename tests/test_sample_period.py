@@ -14,12 +14,12 @@ import pytest
 import mrac_analysis as ma
 from mrac_analysis.exceptions import ScenarioError
 from mrac_analysis.experiments import METRIC_COLUMNS, sample_period_study
+from mrac_analysis.experiments.discretisation import nominal_zoh_limit
 from mrac_analysis.experiments.sample_period import (
     ASYMPTOTIC_ERROR,
     DEFAULT_DTS,
     ROUNDING_FLOOR,
     SAMPLE_PERIOD_COLUMNS,
-    nominal_zoh_limit,
 )
 from mrac_analysis.scenario import design_with
 

@@ -16,20 +16,36 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+import sympy
 
 from ..certificates.excitation import ExcitationCertificate, excitation_certificate
-from ..design import Design
+from ..design import TIME, Design
 from ..exceptions import ScenarioError
 from ..limits import check_excitation
 from ..scenario import design_with
-from .config import DEFAULT_COMMANDS, validate_commands, validate_pe_window
-from .runs import METRIC_COLUMNS, run_design
+from ..scenario_tables import command_expression
+from ..validation import as_text, describe, quote
+from .config import validate_pe_window
+from .registry import ExperimentsConfig, Option, Page, Study, StudyContext
+from .runs import METRIC_COLUMNS, command_text, run_design
 from .table import RunTable
 
 __all__ = [
+    "DEFAULT_COMMANDS",
+    "EXCITATION",
     "EXCITATION_COLUMNS",
+    "ExcitationStudy",
     "excitation_study",
+    "validate_commands",
 ]
+
+DEFAULT_COMMANDS: Mapping[str, str] = {"zero": "0"}
+"""Commands compared with the design's own one by default: the zero command of problem 5."""
+
+MAX_COMMAND_NAME_LENGTH = 64
+"""Longest name of an ``[experiments.excitation] commands`` entry (a legend and table label)."""
+
+_COMMAND_SYMBOLS: Mapping[str, sympy.Symbol] = {"t": TIME}
 
 EXCITATION_COLUMNS: tuple[str, ...] = (
     "experiment",
@@ -53,9 +69,34 @@ the part of the final parameter error the data could not remove.
 """
 
 
-def _command_text(design: Design) -> str:
-    raw = design.document.get("command", {}).get("r")
-    return str(raw) if raw is not None else str(design.reference.command)
+def validate_commands(commands: Any, *, key: str) -> dict[str, str]:
+    """``{name: expression text}``; names are non-empty and not ``"nominal"``, and each
+    expression is a valid command (parsed as ``[command] r`` is: a function of ``t`` only)."""
+    if not isinstance(commands, Mapping):
+        raise ScenarioError(
+            f'{key}: expected a table of named commands such as {{ zero = "0" }}, '
+            f"got {describe(commands)}"
+        )
+    out: dict[str, str] = {}
+    for name, value in commands.items():
+        if not isinstance(name, str) or not name.strip():
+            raise ScenarioError(
+                f"{key}: command names must be non-empty strings, got {quote(name)}"
+            )
+        as_text(name, key=f"{key} name", max_length=MAX_COMMAND_NAME_LENGTH)
+        if name == "nominal":
+            raise ScenarioError(
+                f"{key}.nominal: 'nominal' is the design's own command, always included"
+            )
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise ScenarioError(
+                f'{key}.{name}: expected an expression in t such as "0" or '
+                f'"sin(t)", got {describe(value)}'
+            )
+        text = value if isinstance(value, str) else repr(value)
+        command_expression(text, key=f"{key}.{name}", symbols=_COMMAND_SYMBOLS)
+        out[name] = text
+    return out
 
 
 def excitation_study(
@@ -100,7 +141,7 @@ def excitation_study(
     """
     extra = validate_commands(DEFAULT_COMMANDS if commands is None else commands, key="commands")
     window = validate_pe_window(pe_window, key="pe_window", simulation=design.simulation)
-    runs: dict[str, tuple[str, Design]] = {"nominal": (_command_text(design), design)}
+    runs: dict[str, tuple[str, Design]] = {"nominal": (command_text(design), design)}
     for name, text in extra.items():
         try:
             runs[name] = (text, design_with(design, {"command.r": text}))
@@ -164,3 +205,49 @@ def excitation_study(
         },
         trajectories=trajectories,
     )
+
+
+def _commands_option(value: Any, *, key: str, **_: Any) -> dict[str, str]:
+    return validate_commands(value, key=key)
+
+
+def _pe_window_option(value: Any, *, key: str, simulation: Any = None, **_: Any) -> float | None:
+    return validate_pe_window(value, key=key, simulation=simulation)
+
+
+class ExcitationStudy(Study):
+    """Problem 5 as a study: ``[experiments.excitation] commands`` and ``pe_window``, one page.
+
+    Each extra command has a kernel of its own (the command is compiled in).
+    """
+
+    name = "excitation"
+    title = "Problem 5: zero command"
+    options = (
+        Option("commands", DEFAULT_COMMANDS, _commands_option),
+        Option("pe_window", None, _pe_window_option),
+    )
+    pages = (Page("excitation", title, "mrac_analysis.report.pages.excitation:draw"),)
+    summary_columns = ("pe_alpha", "persistently_exciting", "weakest_direction")
+
+    def _designs(self, design: Design, config: ExperimentsConfig) -> list[Design]:
+        designs = []
+        for name, text in config.commands.items():
+            try:
+                designs.append(design_with(design, {"command.r": text}))
+            except ScenarioError as exc:
+                raise ScenarioError(f"experiments.excitation.commands.{name}: {exc}") from None
+        return designs
+
+    def prepare(self, design: Design, config: ExperimentsConfig) -> None:
+        self._designs(design, config)  # a command the design cannot take is bad input
+
+    def designs(self, design: Design, config: ExperimentsConfig, prepared: Any) -> list[Design]:
+        return self._designs(design, config)
+
+    def run(self, design: Design, config: ExperimentsConfig, context: StudyContext) -> RunTable:
+        return excitation_study(design, commands=config.commands, pe_window=config.pe_window)
+
+
+EXCITATION = ExcitationStudy()
+"""The registered excitation study."""

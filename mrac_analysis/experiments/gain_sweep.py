@@ -10,7 +10,7 @@ non-finite is a row with its status, not the end of the sweep.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,11 +18,26 @@ from .._typing import Float2D
 from ..design import Design
 from ..exceptions import ScenarioError
 from ..scenario import design_with
-from .config import DEFAULT_GAMMAS, validate_gammas
+from ..validation import as_positive_definite, describe
+from .registry import Option, Page, Study, StudyContext
 from .runs import METRIC_COLUMNS, run_design
 from .table import RunTable
 
-__all__ = ["GAIN_SWEEP_COLUMNS", "gain_sweep", "gamma_label"]
+if TYPE_CHECKING:
+    from .registry import ExperimentsConfig
+
+__all__ = [
+    "DEFAULT_GAMMAS",
+    "GAIN_SWEEP",
+    "GAIN_SWEEP_COLUMNS",
+    "GainSweepStudy",
+    "gain_sweep",
+    "gamma_label",
+    "validate_gammas",
+]
+
+DEFAULT_GAMMAS: tuple[tuple[float, ...], ...] = ((2, 2), (8, 8), (30, 30))
+"""The gains of lesson problem 7 (diagonal entries)."""
 
 GAIN_SWEEP_COLUMNS: tuple[str, ...] = (
     "experiment",
@@ -34,6 +49,32 @@ GAIN_SWEEP_COLUMNS: tuple[str, ...] = (
     "status",
 )
 """Columns of the :func:`gain_sweep` table."""
+
+
+def validate_gammas(gammas: Any, *, key: str, size: int) -> list[Float2D]:
+    """Each entry of ``gammas`` as a symmetric positive-definite ``size x size`` matrix.
+
+    An entry may be a number (``g I``), a list of ``size`` diagonal entries or a full matrix,
+    exactly as ``[adaptation] gamma`` in a scenario. Errors name the entry, e.g. ``gammas[1]``.
+    """
+    if isinstance(gammas, (str, bytes)) or not isinstance(gammas, Sequence):
+        raise ScenarioError(
+            f"{key}: expected a list of gains such as [[2, 2], [8, 8]], got {describe(gammas)}"
+        )
+    if not gammas:
+        raise ScenarioError(f"{key}: must list at least one gain")
+    return [
+        as_positive_definite(_plain(g), key=f"{key}[{i}]", size=size)[0]
+        for i, g in enumerate(gammas)
+    ]
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
 
 
 def gamma_label(gamma: Float2D) -> str:
@@ -111,3 +152,27 @@ def gain_sweep(
         meta={"gammas": matrices, "best": best},
         trajectories=trajectories,
     )
+
+
+def _gammas_option(value: Any, *, key: str, n_parameters: int, **_: Any) -> tuple[Any, ...]:
+    validate_gammas(value, key=key, size=n_parameters)
+    return tuple(value)
+
+
+class GainSweepStudy(Study):
+    """Problem 7 as a study: ``[experiments.gain_sweep] gammas``, one page.
+
+    Its runs share the nominal kernel (only ``Gamma`` changes), so it has no designs to compile.
+    """
+
+    name = "gain_sweep"
+    title = "Problem 7: adaptation-gain sweep"
+    options = (Option("gammas", DEFAULT_GAMMAS, _gammas_option),)
+    pages = (Page("gain_sweep", title, "mrac_analysis.report.pages.gain_sweep:draw"),)
+
+    def run(self, design: Design, config: ExperimentsConfig, context: StudyContext) -> RunTable:
+        return gain_sweep(design, config.gammas)
+
+
+GAIN_SWEEP = GainSweepStudy()
+"""The registered gain-sweep study."""

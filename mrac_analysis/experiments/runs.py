@@ -5,11 +5,13 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from ..design import Design
 from ..simulation import Trajectory
 from ..simulation.run import nonfinite_error, run_metrics, run_raw, trajectory_from_raw
 
-__all__ = ["METRIC_COLUMNS", "run_design", "run_row"]
+__all__ = ["METRIC_COLUMNS", "command_text", "design_labels", "run_design", "run_row"]
 
 METRIC_COLUMNS: tuple[str, ...] = (
     "peak_tracking_error",
@@ -45,3 +47,21 @@ def run_design(design: Design, **labels: Any) -> tuple[dict[str, Any], Trajector
 def run_row(design: Design, **labels: Any) -> dict[str, Any]:
     """The row of :func:`run_design` alone."""
     return run_design(design, **labels)[0]
+
+
+def command_text(design: Design) -> str:
+    """The command ``r(t)`` as the scenario wrote it (else as the design holds it)."""
+    raw = design.document.get("command", {}).get("r")
+    return str(raw) if raw is not None else str(design.reference.command)
+
+
+def design_labels(design: Design) -> dict[str, Any]:
+    """Summary cells a study's rows may leave out, when they are the design's own settings."""
+    return {
+        "scenario": design.name,
+        "law": design.law.name,
+        "gamma": [float(v) for v in np.diag(design.gamma)],
+        "dt": design.simulation.dt,
+        "command": command_text(design),
+        "method": design.simulation.method,
+    }

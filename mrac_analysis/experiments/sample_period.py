@@ -17,32 +17,37 @@ for one design:
 
 from __future__ import annotations
 
+import contextlib
 import copy
-import math
 from collections.abc import Sequence
-from fractions import Fraction
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.linalg
 
 from .._typing import Float2D
 from ..design import Design
 from ..exceptions import ScenarioError
-from ..scenario import design_from_document
+from ..scenario import design_from_document, design_with
 from ..simulation import Trajectory, simulate
 from ..validation import as_number, describe
+from .config import step_sizes
+from .discretisation import common_step, fitted_order, nominal_zoh_limit, observed_order, step_list
+from .registry import Option, Page, Study, StudyContext
 from .runs import METRIC_COLUMNS, run_design
 from .table import RunTable
+
+if TYPE_CHECKING:
+    from .registry import ExperimentsConfig
 
 __all__ = [
     "ASYMPTOTIC_ERROR",
     "DEFAULT_DTS",
     "DEFAULT_SAMPLE_PERIODS",
     "ROUNDING_FLOOR",
+    "SAMPLE_PERIOD",
     "SAMPLE_PERIOD_COLUMNS",
     "TRACKING_TOLERANCE",
-    "nominal_zoh_limit",
+    "SamplePeriodStudy",
     "sample_period_study",
 ]
 
@@ -87,35 +92,6 @@ from ``t_k`` on; that one-sample shift is part of its ``O(Ts)`` error.
 """
 
 
-def _steps(values: Any, *, key: str) -> list[float]:
-    if isinstance(values, (str, bytes)) or not isinstance(values, Sequence):
-        raise ScenarioError(f"{key}: expected a list of step sizes, got {describe(values)}")
-    if not values:
-        raise ScenarioError(f"{key}: must list at least one step size")
-    out = [as_number(v, key=f"{key}[{i}]", positive=True) for i, v in enumerate(values)]
-    if len(set(out)) != len(out):
-        raise ScenarioError(f"{key}: lists a step size twice: {out}")
-    return sorted(out, reverse=True)
-
-
-def _fraction(value: float, *, key: str) -> Fraction:
-    frac = Fraction(value).limit_denominator(10**9)
-    if abs(float(frac) - value) > 1e-12 * value:
-        raise ScenarioError(
-            f"{key}: {value!r} is not a ratio of integers below 1e9; use decimal step sizes "
-            "such as 1e-3 or 5e-4 so the runs share a time grid"
-        )
-    return frac
-
-
-def _common_step(steps: Sequence[float], *, key: str) -> float:
-    """The smallest time that is a whole number of every step: the comparison grid."""
-    fractions = [_fraction(h, key=key) for h in steps]
-    numerator = math.lcm(*(f.numerator for f in fractions))
-    denominator = math.gcd(*(f.denominator for f in fractions))
-    return float(Fraction(numerator, denominator))
-
-
 def _with_simulation(design: Design, label: str, **settings: Any) -> Design:
     """``design`` with its ``[simulation]`` table replaced (validated like a scenario file)."""
     document = copy.deepcopy(design.document)
@@ -125,63 +101,6 @@ def _with_simulation(design: Design, label: str, **settings: Any) -> Design:
 
 def _state(trajectory: Trajectory) -> Float2D:
     return np.hstack([trajectory.x, trajectory.xm, trajectory.theta_hat])
-
-
-def _order(coarse: tuple[float, float], fine: tuple[float, float]) -> float:
-    """``log(err_c / err_f) / log(h_c / h_f)``; NaN unless both errors are finite and positive."""
-    (h_c, e_c), (h_f, e_f) = coarse, fine
-    if not (e_c > 0 and e_f > 0 and math.isfinite(e_c) and math.isfinite(e_f)):
-        return float("nan")
-    return math.log(e_c / e_f) / math.log(h_c / h_f)
-
-
-def _fitted_order(points: Sequence[tuple[float, float]]) -> float | None:
-    """Least-squares slope of ``log(error)`` against ``log(step)``; None for fewer than 2 points."""
-    if len(points) < 2:
-        return None
-    steps, errors = zip(*points, strict=True)
-    slope = np.polyfit(np.log(steps), np.log(errors), 1)[0]
-    return float(slope)
-
-
-def nominal_zoh_limit(design: Design, *, up_to: float, resolution: float = 1e-3) -> float | None:
-    """Smallest sample period at which the nominal loop under zero-order hold loses stability.
-
-    The nominal loop is the plant's linear part with the ideal feedback, ``xdot = A x + b u``,
-    ``u = kx^T x`` held over each period: ``x_{k+1} = (e^{A Ts} + int_0^Ts e^{A s} ds b kx^T) x_k``.
-    Its spectral radius reaching 1 is a necessary-condition estimate of where the sampled
-    adaptive loop diverges (it ignores the regressor terms and the estimator); the continuous proof
-    only needs ``Am = A + b kx^T`` Hurwitz. Returns None when the radius stays below 1 up to
-    ``up_to``; the limit is located to ``resolution`` relative.
-    """
-    A = design.plant.A
-    b = design.plant.b.reshape(-1, 1)
-    kx = design.gains.kx.reshape(1, -1)
-    n = A.shape[0]
-    block = np.zeros((n + 1, n + 1))
-    block[:n, :n] = A
-    block[:n, n:] = b
-
-    def radius(ts: float) -> float:
-        flow = scipy.linalg.expm(block * ts)
-        closed = flow[:n, :n] + flow[:n, n:] @ kx
-        return float(np.max(np.abs(np.linalg.eigvals(closed))))
-
-    # Scan geometrically (the radius is not monotone: it can dip to 0, dead-beat, then grow).
-    grid = np.geomspace(up_to * 1e-3, up_to, 400)
-    unstable = [ts for ts in grid if radius(ts) >= 1.0]
-    if not unstable:
-        return None
-    high = float(unstable[0])
-    index = int(np.searchsorted(grid, high))
-    low = float(grid[index - 1]) if index > 0 else 0.0
-    while high - low > resolution * high:
-        mid = 0.5 * (low + high)
-        if radius(mid) >= 1.0:
-            high = mid
-        else:
-            low = mid
-    return high
 
 
 def sample_period_study(
@@ -236,7 +155,7 @@ def sample_period_study(
     NonFiniteSimulationError
         When the reference run itself becomes non-finite.
     """
-    steps = _steps(dts, key="dts")
+    steps = step_list(dts, key="dts")
     fine = steps[-1]
     if reference_dt is None:
         reference = fine / 10.0
@@ -255,13 +174,13 @@ def sample_period_study(
             if ts >= fine and ts <= t_final / 10 and abs(ts / fine - round(ts / fine)) < 1e-9
         ]
     elif isinstance(sample_periods, Sequence) and not isinstance(sample_periods, str):
-        periods = _steps(sample_periods, key="sample_periods") if sample_periods else []
+        periods = step_list(sample_periods, key="sample_periods") if sample_periods else []
     else:
         raise ScenarioError(
             f"sample_periods: expected a list of sample periods, got {describe(sample_periods)}"
         )
     # Every run records at plant steps, so the sample periods do not constrain the grid.
-    grid = _common_step([*steps, reference], key="dts")
+    grid = common_step([*steps, reference], key="dts")
     if grid > t_final / 2:
         raise ScenarioError(
             f"dts: the steps share no time grid finer than t_final / 2 (common step {grid:g} s, "
@@ -314,7 +233,7 @@ def sample_period_study(
             row["observed_order"] = (
                 None
                 if i == 0
-                else _order(
+                else observed_order(
                     (method_rows[i - 1][key], method_rows[i - 1]["error_vs_reference"]),
                     (row[key], row["error_vs_reference"]),
                 )
@@ -328,8 +247,8 @@ def sample_period_study(
             if ROUNDING_FLOOR * scale < row["error_vs_reference"] <= ASYMPTOTIC_ERROR * scale
         ]
 
-    rk4_order = _fitted_order(asymptotic(rk4_rows, "dt"))
-    sampled_order = _fitted_order(asymptotic(sampled_rows, "sample_period"))
+    rk4_order = fitted_order(asymptotic(rk4_rows, "dt"))
+    sampled_order = fitted_order(asymptotic(sampled_rows, "sample_period"))
     tracking, departing, unstable = _departure(sampled_rows, reference_rms)
     zoh_limit = nominal_zoh_limit(design, up_to=10.0 * max(periods)) if periods else None
     notes = _notes(
@@ -470,3 +389,31 @@ def _notes(
             "orders are not meaningful."
         )
     return notes
+
+
+class SamplePeriodStudy(Study):
+    """Lesson section 8.2 as a study: ``[experiments.sample_period] dts``, one page.
+
+    The RK4 runs share the nominal kernel; the sampled estimator has one of its own.
+    """
+
+    name = "sample_period"
+    title = "Sample-period study"
+    options = (Option("dts", DEFAULT_DTS, step_sizes),)
+    pages = (Page("sample_period", title, "mrac_analysis.report.pages.sample_period:draw"),)
+    summary_columns = ("sample_period", "error_vs_reference")
+
+    def designs(self, design: Design, config: ExperimentsConfig, prepared: Any) -> list[Design]:
+        if design.simulation.method == "sampled":
+            return []
+        sampled = {"simulation.method": "sampled", "simulation.sample_period": design.simulation.dt}
+        with contextlib.suppress(ScenarioError):  # the study reports why it does not apply
+            return [design_with(design, sampled)]
+        return []
+
+    def run(self, design: Design, config: ExperimentsConfig, context: StudyContext) -> RunTable:
+        return sample_period_study(design, dts=config.dts)
+
+
+SAMPLE_PERIOD = SamplePeriodStudy()
+"""The registered sample-period study."""

@@ -25,7 +25,7 @@ The ``[experiments.variants]`` table, all keys optional::
 
 The report's ``scenario`` key (which scenario its variants page compares on) may sit in the same
 table and is ignored here. Every key is validated when the scenario loads
-(:func:`~mrac_analysis.experiments.config.parse_variants_table`); errors name it, e.g.
+(:func:`~mrac_analysis.experiments.variants_table.parse_variants_table`); errors name it, e.g.
 ``experiments.variants.sigma.sigma: must be >= 0 ...``.
 """
 
@@ -35,26 +35,40 @@ import copy
 import math
 from collections.abc import Mapping, Sequence
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..design import Design
 from ..exceptions import ScenarioError
 from ..laws import LAWS, AdaptiveLaw
-from ..scenario import design_from_document
+from ..scenario import design_from_document, load_scenario
 from ..simulation.precompile import precompile
-from ..validation import describe
-from .config import VariantsTable, _build_law, _unknown_law, parse_variants_table
+from ..validation import as_text, describe
+from .registry import Option, Page, Study, StudyContext
 from .runs import METRIC_COLUMNS, run_design
 from .table import RunTable
+from .variants_table import (
+    REPORT_KEY,
+    TABLE_KEY,
+    VariantsTable,
+    build_law,
+    parse_variants_table,
+    unknown_law,
+)
+
+if TYPE_CHECKING:
+    from .registry import ExperimentsConfig
 
 __all__ = [
     "DEFAULT_LAWS",
     "DEFAULT_OPTIONS",
+    "DEFAULT_VARIANTS_SCENARIO",
     "PROJECTION_MARGIN",
+    "VARIANTS",
     "VARIANTS_COLUMNS",
     "LawSpec",
+    "VariantsStudy",
     "VariantsTable",
     "resolve_laws",
     "variant_comparison",
@@ -108,16 +122,18 @@ VARIANTS_COLUMNS: tuple[str, ...] = (
 )
 """Columns of the :func:`variant_comparison` table."""
 
-_TABLE_KEY = "experiments.variants"
-# Read by the report (mrac_analysis.experiments.config): the scenario its variants page runs on.
-_REPORT_KEY = "scenario"
+DEFAULT_VARIANTS_SCENARIO = "robust-variants"
+"""Scenario whose plain gradient law drifts, used by the robust-variants page."""
+
+MAX_PATH_LENGTH = 4096
+"""Longest ``[experiments.variants] scenario`` path accepted (Linux's PATH_MAX)."""
 
 
 def variants_table(design: Design) -> VariantsTable:
     """The scenario's validated ``[experiments.variants]`` table (empty when absent).
 
     The table is validated when the scenario loads
-    (:func:`~mrac_analysis.experiments.config.parse_variants_table`); a Design built from a
+    (:func:`~mrac_analysis.experiments.variants_table.parse_variants_table`); a Design built from a
     document is validated again here.
     """
     experiments = design.document.get("experiments", {})
@@ -185,11 +201,11 @@ def resolve_laws(design: Design, laws: Sequence[LawSpec] | None = None) -> tuple
             law = spec
         elif isinstance(spec, str):
             if spec not in LAWS:
-                raise _unknown_law(spec, key)
-            source = f"{_TABLE_KEY}.{spec}" if spec in table.options else f"{key} (default options)"
-            law = _build_law(spec, _default_options(design, spec, table), key=source)
+                raise unknown_law(spec, key)
+            source = f"{TABLE_KEY}.{spec}" if spec in table.options else f"{key} (default options)"
+            law = build_law(spec, _default_options(design, spec, table), key=source)
         elif isinstance(spec, (tuple, list)) and len(spec) == 2 and isinstance(spec[0], str):
-            law = _build_law(spec[0], spec[1], key=key)
+            law = build_law(spec[0], spec[1], key=key)
         else:
             raise TypeError(
                 f"{key}: expected a law name, a (name, options) pair or an AdaptiveLaw, "
@@ -294,3 +310,86 @@ def variant_comparison(
         },
         trajectories=trajectories,
     )
+
+
+def _scenario_option(value: Any, *, key: str, **_: Any) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(
+            f"{key}: expected a built-in scenario name or a TOML path, got {describe(value)}"
+        )
+    as_text(value, key=key, max_length=MAX_PATH_LENGTH)
+    return value
+
+
+class VariantsStudy(Study):
+    """Issue 4 as a study: the variant comparison's own keys and the report's ``scenario`` in
+    ``[experiments.variants]``, one page.
+
+    The comparison runs on the scenario itself when its table sets one up (``laws`` or per-law
+    options) and names no ``scenario``; otherwise on ``scenario`` (default
+    :data:`DEFAULT_VARIANTS_SCENARIO`). Each law has a kernel of its own.
+    """
+
+    name = "variants"
+    title = "Robust adaptive-law variants"
+    options = (Option(REPORT_KEY, None, _scenario_option, field="variants_scenario"),)
+    pages = (Page("variants", title, "mrac_analysis.report.pages.variants:draw"),)
+
+    def keys(self) -> tuple[str, ...]:
+        return (REPORT_KEY, "laws", *LAWS)
+
+    def fields(self) -> dict[str, Any]:
+        return {**super().fields(), "variants_options": {}}
+
+    def parse(self, table: Mapping[str, Any], **where: Any) -> dict[str, Any]:
+        parse_variants_table(table)
+        values = super().parse(table, **where)
+        values["variants_options"] = {k: v for k, v in table.items() if k != REPORT_KEY}
+        return values
+
+    def prepare(self, design: Design, config: ExperimentsConfig) -> Design | None:
+        """The scenario of the comparison, its laws built (None when the default scenario is
+        not installed)."""
+        variants = self._scenario(design, config)
+        if variants is not None:
+            resolve_laws(variants)
+        return variants
+
+    def _scenario(self, design: Design, config: ExperimentsConfig) -> Design | None:
+        explicit = config.variants_scenario is not None
+        if config.variants_options and not explicit:
+            return design
+        name = config.variants_scenario or DEFAULT_VARIANTS_SCENARIO
+        if name == design.name:
+            if not explicit:
+                return design
+            document = copy.deepcopy(design.document)
+            document["experiments"]["variants"].pop(REPORT_KEY, None)
+            return design_from_document(document, origin=f"{design.name} (variants)")
+        try:
+            return load_scenario(name)
+        except ScenarioError:
+            if explicit or name != DEFAULT_VARIANTS_SCENARIO:
+                raise
+            return None
+
+    def designs(self, design: Design, config: ExperimentsConfig, prepared: Any) -> list[Design]:
+        if prepared is None:
+            return []
+        return [variant_design(prepared, law) for law in resolve_laws(prepared)]
+
+    def run(self, design: Design, config: ExperimentsConfig, context: StudyContext) -> RunTable:
+        if context.prepared is None:
+            raise LookupError(
+                f"the built-in scenario {DEFAULT_VARIANTS_SCENARIO!r} is not installed"
+            )
+        if context.background is not None:
+            context.background.wait()
+        return variant_comparison(context.prepared)
+
+    def summary_design(self, design: Design, prepared: Any) -> Design:
+        return design if prepared is None else prepared
+
+
+VARIANTS = VariantsStudy()
+"""The registered variants study."""

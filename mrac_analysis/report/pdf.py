@@ -18,7 +18,7 @@ import matplotlib
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
-from .figures import plain_text
+from .style import plain_text
 
 __all__ = ["PDF_RC", "pdf_metadata", "write_pdf"]
 

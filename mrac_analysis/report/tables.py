@@ -5,9 +5,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from ..experiments.registry import registered_studies
 from ..experiments.table import RunTable
 
-__all__ = ["SUMMARY_COLUMNS", "summary_table"]
+__all__ = ["SUMMARY_COLUMNS", "summary_columns", "summary_table"]
 
 SUMMARY_COLUMNS: tuple[str, ...] = (
     "experiment",
@@ -33,11 +34,20 @@ SUMMARY_COLUMNS: tuple[str, ...] = (
     "persistently_exciting",
     "weakest_direction",
 )
-"""The issue's columns (``experiment`` ... ``status``) followed by the ones some studies add.
+"""The file's columns: the issue's (``experiment`` ... ``status``), the report's labels
+(``scenario``, ``command``, ``method``) and those the built-in studies add, in the order the file
+has always had them. Columns a newly registered study adds follow (:func:`summary_columns`).
 
 A cell a study does not define is empty; ``nan`` means defined but not a number (a failed run's
 metrics).
 """
+
+
+def summary_columns() -> tuple[str, ...]:
+    """:data:`SUMMARY_COLUMNS`, then the ``summary_columns`` of the registered studies that are
+    not among them, in registry order."""
+    added = (column for study in registered_studies() for column in study.summary_columns)
+    return tuple(dict.fromkeys((*SUMMARY_COLUMNS, *added)))
 
 
 def summary_table(
@@ -45,7 +55,7 @@ def summary_table(
     *,
     defaults: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> RunTable:
-    """Stack the rows of every experiment under :data:`SUMMARY_COLUMNS`.
+    """Stack the rows of every experiment under :func:`summary_columns`.
 
     Parameters
     ----------
@@ -61,11 +71,12 @@ def summary_table(
     RunTable
         ``name = "summary"``.
     """
+    columns = summary_columns()
     rows: list[dict[str, Any]] = []
     for name, table in experiments:
         fill = dict((defaults or {}).get(name, {}))
         for row in table.rows:
             out: dict[str, Any] = {"experiment": name, **fill}
-            out.update({k: v for k, v in row.items() if k in SUMMARY_COLUMNS})
+            out.update({k: v for k, v in row.items() if k in columns})
             rows.append(out)
-    return RunTable(name="summary", columns=SUMMARY_COLUMNS, rows=tuple(rows))
+    return RunTable(name="summary", columns=columns, rows=tuple(rows))

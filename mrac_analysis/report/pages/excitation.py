@@ -1,0 +1,168 @@
+"""Page 7: problem 5, the nominal and zero commands: e -> 0 in both, thetatilde -> 0 only with
+PE.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
+from matplotlib.figure import Figure
+
+from ...experiments.table import RunTable
+from ..style import COLORS, FONT, SMALL, plain_text
+from ..style import axes as _axes
+from ..style import legend as _legend
+from ..style import new_page as _page
+from ..style import number as _g
+from ..style import positive as _positive
+from ..style import run_colors as _run_colors
+from ..style import status_note as _status_note
+from ..style import table as _table
+from ..style import wrap as _wrap
+
+if TYPE_CHECKING:
+    from ...certificates.excitation import ExcitationCertificate
+    from ..results import ReportResults
+
+__all__ = ["draw", "zero_command_page"]
+
+
+def zero_command_page(table: RunTable, *, zero: str = "zero") -> Figure:
+    """Page 7: the nominal and zero commands: e -> 0 in both, thetatilde -> 0 only with PE."""
+    fig = _page(
+        "excitation",
+        "with r = 0 an ideal plant settles where phi(0) = 0 and adaptation stops: tracking "
+        "can converge while the parameters do not",
+    )
+    certificates: Mapping[str, ExcitationCertificate] = table.meta.get("certificates", {})
+    names = table.meta.get("parameter_names", ())
+    header = [
+        "run",
+        "command r(t)",
+        "final ||e||",
+        "final ||thetatilde||",
+        "PE alpha",
+        "T (s)",
+        "PE",
+        "weakest direction",
+        "|v^T thetatilde(T)|",
+        "status",
+    ]
+    cells = []
+    for row in table.rows:
+        cells.append(
+            [
+                str(row["run"]),
+                _wrap(str(row.get("command", "")), 34),
+                _g(row.get("final_tracking_error")),
+                _g(row.get("final_parameter_error")),
+                _g(row.get("pe_alpha")),
+                _g(row.get("pe_window")),
+                _g(row.get("persistently_exciting")),
+                _g(row.get("weakest_direction"), 3),
+                _g(row.get("weakest_parameter_error")),
+                _wrap(str(row.get("status")), 20),
+            ]
+        )
+    failed = [i for i, row in enumerate(table.rows) if row.get("status") != "ok"]
+    bottom = _table(
+        fig,
+        (0.04, 0.885, 0.92),
+        header,
+        cells,
+        failed_rows=failed,
+        font=SMALL,
+        col_widths=[0.06, 0.21, 0.08, 0.11, 0.08, 0.06, 0.04, 0.12, 0.12, 0.12],
+    )
+    top = bottom - 0.11
+    grid = fig.add_gridspec(
+        2, 2, left=0.07, right=0.97, top=top, bottom=0.19, hspace=0.6, wspace=0.2
+    )
+    ax_e = fig.add_subplot(grid[0, 0])
+    ax_th = fig.add_subplot(grid[0, 1])
+    ax_hat = fig.add_subplot(grid[1, 0])
+    ax_pe = fig.add_subplot(grid[1, 1])
+    colors = _run_colors(table)
+    for row in table.rows:
+        run = str(row["run"])
+        trajectory = table.trajectories.get(run)
+        color = colors[run]
+        if trajectory is not None:
+            ax_e.plot(
+                trajectory.t,
+                _positive(trajectory.tracking_error_norm),
+                color=color,
+                lw=1.1,
+                label=plain_text(f"r = {row.get('command', run)} ({run})"),
+            )
+            ax_th.plot(
+                trajectory.t, _positive(trajectory.parameter_error_norm), color=color, lw=1.3
+            )
+        certificate = certificates.get(run)
+        if certificate is not None:
+            ax_pe.plot(
+                certificate.window_starts, _positive(certificate.levels), color=color, lw=1.1
+            )
+    zero_run = table.trajectories.get(zero)
+    if zero_run is not None:
+        for j, name in enumerate(zero_run.parameter_names):
+            color = COLORS[(j + 3) % len(COLORS)]
+            ax_hat.plot(
+                zero_run.t, zero_run.theta_hat[:, j], color=color, lw=1.3, label=f"{name} estimate"
+            )
+            ax_hat.axhline(
+                zero_run.theta[j],
+                color=color,
+                lw=0.9,
+                ls="--",
+                label=f"{name} true = {zero_run.theta[j]:g}",
+            )
+    _axes(ax_e, "Tracking-error norm ||e|| (log scale)", "||e|| (–)", log=True)
+    _axes(ax_th, "Parameter-error norm ||thetatilde|| (log scale)", "||thetatilde|| (–)", log=True)
+    _axes(ax_hat, f"Estimates with the {zero} command, and true theta", "theta (–)")
+    windows = ", ".join(f"{run}: T = {c.window:.3g} s" for run, c in certificates.items())
+    _axes(
+        ax_pe,
+        "PE level lambda_min(W(t)) per window (log scale)",
+        "lambda_min(W) (–)",
+        xlabel="window start t (s)",
+        log=True,
+    )
+    if ax_hat.get_legend_handles_labels()[0]:
+        _legend(ax_hat, ncol=2)
+    handles, labels = ax_e.get_legend_handles_labels()
+    if handles:
+        fig.legend(
+            handles,
+            labels,
+            loc="lower center",
+            bbox_to_anchor=(0.5, top + 0.035),
+            ncol=len(labels),
+            fontsize=FONT,
+            frameon=False,
+        )
+    zero_cert = certificates.get(zero)
+    zero_row = next((r for r in table.rows if r.get("run") == zero), None)
+    if zero_cert is not None and zero_row is not None:
+        zero_traj = table.trajectories.get(zero)
+        start = "" if zero_traj is None else f"from {zero_traj.parameter_error_norm[0]:.3g} "
+        text = (
+            f"With the {zero} command ||e|| ends at {zero_row['final_tracking_error']:.3g} and "
+            f"||thetatilde|| goes {start}to {zero_row['final_parameter_error']:.3g}; the "
+            "regressor is "
+            + ("" if zero_cert.persistently_exciting else "not ")
+            + f"persistently exciting (alpha = {zero_cert.alpha:.3g}, threshold "
+            f"{zero_cert.threshold:.3g}). "
+            f"PE windows: {windows}. Weakest direction with the {zero} command: v = "
+            f"{_g(zero_cert.weakest_direction.tolist(), 3)} over ({', '.join(names)}). "
+            f"{zero_cert.explanation[0].upper()}{zero_cert.explanation[1:]}."
+        )
+    else:
+        text = _status_note(table.rows) or f"No run named {zero!r} in the excitation study."
+    fig.text(0.07, 0.115, _wrap(plain_text(text), 160), fontsize=FONT, va="top", linespacing=1.35)
+    return fig
+
+
+def draw(table: RunTable, results: ReportResults) -> Figure:
+    return zero_command_page(table)

@@ -1,0 +1,413 @@
+"""Pages 2-5, the nominal run: certificates, tracking, parameters, and tracking against
+parameter convergence. The few derived curves (norms, the running dissipation integral) are read
+off the recorded signals.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..style import COLORS, FAILED, FONT, GOOD
+from ..style import axes as _axes
+from ..style import legend as _legend
+from ..style import legend_above as _legend_above
+from ..style import matrix as _matrix
+from ..style import new_page as _page
+from ..style import number as _g
+from ..style import outside_legend as _outside_legend
+from ..style import positive as _positive
+from ..style import wrap as _wrap
+
+if TYPE_CHECKING:
+    from ...certificates import CertificateSet
+    from ...certificates.decrease import DecreaseCertificate
+    from ...certificates.excitation import ExcitationCertificate
+    from ...experiments.table import RunTable
+    from ...simulation import Trajectory
+    from ..results import ReportResults
+
+__all__ = [
+    "certificates_page",
+    "convergence_page",
+    "convergence_sentence",
+    "parameters_page",
+    "tracking_page",
+]
+
+
+def certificates_page(certificates: CertificateSet) -> Figure:
+    """Page 2: Lyapunov, LMI, PE and decrease certificates as one table."""
+    ly, lmi, pe, dec = (
+        certificates.lyapunov,
+        certificates.lmi,
+        certificates.excitation,
+        certificates.decrease,
+    )
+    verdict = "stability VERIFIED" if certificates.stability_verified else "stability NOT VERIFIED"
+    fig = _page(
+        "certificates",
+        f"{verdict}; persistent excitation along the nominal run: {certificates.pe_status}",
+    )
+    exact = (
+        "not available"
+        if ly.P_exact is None
+        else "[" + "; ".join(", ".join(str(v) for v in row) for row in ly.P_exact) + "]"
+    )
+    rows: list[tuple[str, str, str]] = [
+        ("Lyapunov", "claim", ly.checked),
+        ("", "P exact (rational)", exact),
+        ("", "P float", _matrix(ly.P, 10)),
+        ("", "eigenvalues of P", _g(ly.eigenvalues.tolist(), 6)),
+        (
+            "",
+            "residual / exact check",
+            f"{ly.residual:.3e} relative;  exact rational check: "
+            + {True: "holds", False: "FAILS", None: "not run"}[ly.exact_verified],
+        ),
+        ("", "verified / margin", f"{_g(ly.verified)};  margin {ly.margin:.6g}  ({ly.method})"),
+        ("LMI", "claim", lmi.checked),
+        (
+            "",
+            "status / solver",
+            f"{lmi.status} / {lmi.solver};  feasible {_g(lmi.feasible)}",
+        ),
+        ("", "verified / margin", f"{_g(lmi.verified)};  margin {lmi.margin:.6g}"),
+        (
+            "",
+            "decay rate",
+            f"{_g(lmi.decay_rate, 8)}  (supremum -max Re eig(Am) = {-lmi.spectral_abscissa:.6g})",
+        ),
+        ("PE", "window / threshold", f"T = {pe.window:.6g} s;  threshold {pe.threshold:.3g}"),
+        (
+            "",
+            "alpha",
+            f"{pe.alpha:.6g} (numpy)"
+            + ("" if pe.alpha_cvxpy is None else f";  {pe.alpha_cvxpy:.6g} (cvxpy)"),
+        ),
+        (
+            "",
+            "verdict",
+            ("persistently exciting" if pe.persistently_exciting else "NOT persistently exciting")
+            + f";  verified {_g(pe.verified)}",
+        ),
+        (
+            "",
+            "weakest direction",
+            f"{_g(pe.weakest_direction.tolist(), 4)} over "
+            f"({', '.join(pe.parameter_names)}), window starting at "
+            f"t = {pe.weakest_window_start:.4g} s",
+        ),
+        ("", "explanation", pe.explanation),
+        ("Decrease", "claim", dec.checked),
+        (
+            "",
+            "V(0) - V(T) vs int e^T Q e",
+            f"{dec.drop:.6g} vs {dec.dissipation:.6g};  gap {dec.dissipation_gap:.3g};  "
+            f"tolerance {dec.tolerance:.3g}",
+        ),
+        (
+            "",
+            "max increase of V",
+            f"{dec.max_increase:.3g} at t = {dec.max_increase_time:.4g} s;  verified "
+            f"{_g(dec.verified)}",
+        ),
+    ]
+    width = 112
+    cells = [(a, b, _wrap(c, width)) for a, b, c in rows]
+    ax = fig.add_axes((0.04, 0.04, 0.92, 0.86))
+    ax.axis("off")
+    table = ax.table(
+        cellText=[list(c) for c in cells],
+        colLabels=["certificate", "quantity", "value"],
+        colWidths=[0.09, 0.17, 0.74],
+        loc="upper center",
+        cellLoc="left",
+        colLoc="left",
+    )
+    table.auto_set_font_size(False)
+    table.set_fontsize(FONT)
+    line = 0.0235
+    for (r, c), cell in table.get_celld().items():
+        text = cells[r - 1][2] if r > 0 else ""
+        n_lines = max(1, text.count("\n") + 1)
+        cell.set_height(line * n_lines + 0.012)
+        cell.set_edgecolor("0.75")
+        cell.PAD = 0.02
+        if r == 0:
+            cell.set_text_props(weight="bold")
+            cell.set_facecolor("0.92")
+        elif c == 0 and cells[r - 1][0]:
+            cell.set_text_props(weight="bold")
+        elif c == 2 and cells[r - 1][1].startswith("P exact"):
+            cell.set_text_props(weight="bold")
+            cell.set_facecolor(GOOD if ly.exact_verified else "white")
+    return fig
+
+
+def tracking_page(trajectory: Trajectory) -> Figure:
+    """Page 3: ``x`` against ``xm`` per state, ``e`` and ``||e||`` (log), control ``u``."""
+    fig = _page(
+        "tracking",
+        f"nominal run, law {trajectory.law}: plant state x against reference-model state xm",
+    )
+    n = len(trajectory.state_names)
+    outer = fig.add_gridspec(1, 2, left=0.07, right=0.97, top=0.86, bottom=0.09, wspace=0.22)
+    left = outer[0].subgridspec(n, 1, hspace=0.6)
+    right = outer[1].subgridspec(3, 1, hspace=0.75)
+    t = trajectory.t
+    for i, name in enumerate(trajectory.state_names):
+        ax = fig.add_subplot(left[i])
+        ax.plot(t, trajectory.x[:, i], color=COLORS[0], lw=1.3, label=f"{name} (plant)")
+        ax.plot(
+            t,
+            trajectory.xm[:, i],
+            color=COLORS[1],
+            lw=1.0,
+            ls="--",
+            label=f"xm{i + 1} (reference model)",
+        )
+        _axes(ax, f"State {name} and reference xm{i + 1}", f"{name}, xm{i + 1} (–)")
+        _legend_above(ax)
+    ax = fig.add_subplot(right[0])
+    for i in range(n):
+        ax.plot(t, trajectory.e[:, i], color=COLORS[i % len(COLORS)], lw=1.0, label=f"e{i + 1}")
+    ax.axhline(0.0, color="0.4", lw=0.6)
+    _axes(ax, "Tracking error e = x - xm", "e (–)")
+    _legend_above(ax)
+    ax = fig.add_subplot(right[1])
+    ax.plot(t, _positive(trajectory.tracking_error_norm), color=COLORS[0], lw=1.0)
+    _axes(ax, "Tracking-error norm ||e|| (log scale)", "||e|| (–)", log=True)
+    ax = fig.add_subplot(right[2])
+    ax.plot(t, trajectory.u, color=COLORS[2], lw=1.0, label="u applied")
+    if not np.array_equal(trajectory.u, trajectory.u_command):
+        ax.plot(t, trajectory.u_command, color=COLORS[4], lw=0.8, ls=":", label="u commanded")
+        _legend_above(ax)
+    _axes(ax, "Control u", "u (–)")
+    return fig
+
+
+def parameters_page(trajectory: Trajectory, decrease: DecreaseCertificate) -> Figure:
+    """Page 4: ``thetahat`` against true ``theta``, ``||thetatilde||`` (log), ``V(t)`` and bound."""
+    fig = _page(
+        "parameters",
+        "nominal run: parameter estimates, parameter error and the Lyapunov function "
+        "V = e^T P e + thetatilde^T Gamma^-1 thetatilde",
+    )
+    grid = fig.add_gridspec(
+        2, 2, left=0.07, right=0.97, top=0.84, bottom=0.21, hspace=0.5, wspace=0.22
+    )
+    t = trajectory.t
+    ax = fig.add_subplot(grid[0, 0])
+    for j, name in enumerate(trajectory.parameter_names):
+        color = COLORS[j % len(COLORS)]
+        ax.plot(t, trajectory.theta_hat[:, j], color=color, lw=1.3, label=f"{name} estimate")
+        ax.axhline(
+            trajectory.theta[j],
+            color=color,
+            lw=0.9,
+            ls="--",
+            label=f"{name} true = {trajectory.theta[j]:g}",
+        )
+    _axes(ax, "Estimates thetahat and true theta", "theta (–)")
+    _legend(ax, ncol=2)
+    ax = fig.add_subplot(grid[0, 1])
+    ax.plot(t, _positive(trajectory.parameter_error_norm), color=COLORS[3], lw=1.3)
+    _axes(ax, "Parameter-error norm ||thetatilde|| (log scale)", "||thetatilde|| (–)", log=True)
+    ax = fig.add_subplot(grid[1, :])
+    v = trajectory.V
+    bound = v[0] - _cumulative_dissipation(trajectory)
+    ax.plot(t, v, color=COLORS[0], lw=2.4, label="V(t)")
+    ax.plot(
+        t,
+        bound,
+        color=COLORS[1],
+        lw=1.0,
+        ls="--",
+        label="V(0) - int_0^t e^T Q e dtau (dissipation bound; equal for the gradient law)",
+    )
+    _axes(ax, "Lyapunov function V(t) and the dissipation bound (lesson section 5.1)", "V (–)")
+    _legend_above(ax, ncol=2)
+    text = (
+        f"Decrease certificate: {'VERIFIED' if decrease.verified else 'NOT VERIFIED'}. "
+        f"V(0) - V(T) = {decrease.drop:.6g}, int_0^T e^T Q e dt = {decrease.dissipation:.6g} "
+        f"(gap {decrease.dissipation_gap:.3g}, tolerance {decrease.tolerance:.3g}); largest rise "
+        f"of V above its running minimum {decrease.max_increase:.3g}. "
+    )
+    if decrease.verified:
+        text += (
+            "V does not increase, and the energy dissipated by the tracking error accounts for "
+            "its decrease within the tolerance (Vdot = -e^T Q e, lesson section 5)."
+        )
+    else:
+        text += "The run does not show the decrease the lesson's proof predicts; see page 2."
+    fig.text(0.07, 0.125, _wrap(text, 150), fontsize=FONT, va="top", linespacing=1.35)
+    return fig
+
+
+def _cumulative_dissipation(trajectory: Trajectory) -> Any:
+    """``int_0^t e^T Q e dtau`` by the trapezoid rule on the recorded samples."""
+    e = trajectory.e
+    integrand = np.einsum("ki,ij,kj->k", e, trajectory.Q, e)
+    steps = 0.5 * np.diff(trajectory.t) * (integrand[1:] + integrand[:-1])
+    return np.concatenate(([0.0], np.cumsum(steps)))
+
+
+def _change(start: float, end: float) -> str:
+    """``"from a to b, 5.85 times smaller"`` or ``"... 6.6 times larger"``."""
+    text = f"from {start:.3g} to {end:.3g}"
+    if end > 0 and start > end:
+        return f"{text}, {start / end:.3g} times smaller"
+    if end > start > 0:
+        return f"{text}, {end / start:.3g} times larger"
+    return text
+
+
+def convergence_sentence(
+    trajectory: Trajectory,
+    excitation: ExcitationCertificate,
+    zero_row: Mapping[str, Any] | None = None,
+) -> str:
+    """What page 5 shows, in words, from the numbers (lesson section 6)."""
+    e = trajectory.tracking_error_norm
+    th = trajectory.parameter_error_norm
+    horizon = trajectory.t[-1] - trajectory.t[0]
+    e_peak, e_end, th_start, th_end = float(e.max()), float(e[-1]), float(th[0]), float(th[-1])
+    e_drop = e_peak / e_end if e_end > 0 else math.inf
+    th_drop = th_start / th_end if th_end > 0 else math.inf
+    text = (
+        f"Over {horizon:g} s the tracking error ||e|| goes {_change(e_peak, e_end)} (from its "
+        f"peak), the parameter error ||thetatilde|| {_change(th_start, th_end)}. "
+    )
+    level = (
+        f"lambda_min(W) >= alpha = {excitation.alpha:.3g} over every window of "
+        f"T = {excitation.window:.3g} s"
+    )
+    if excitation.persistently_exciting and th_drop > 1:
+        text += f"The regressor is persistently exciting along this run ({level}) and the "
+        text += (
+            "estimates converge, but more slowly than the tracking error: good tracking alone "
+            "does not show that the parameters are right."
+            if e_drop > th_drop
+            else "estimates converge as fast as the tracking error."
+        )
+    elif excitation.persistently_exciting:
+        text += (
+            f"The regressor passes the persistent-excitation test ({level}), yet the parameter "
+            "error did not decrease: parameter convergence also needs the plant to be exactly "
+            "theta^T phi (no disturbance or residual, lesson section 6.1)."
+        )
+    else:
+        text += (
+            f"The regressor is not persistently exciting (alpha = {excitation.alpha:.3g}, "
+            f"threshold {excitation.threshold:.3g}): e -> 0 is guaranteed, thetatilde -> 0 is not."
+        )
+    if zero_row is not None and zero_row.get("status") == "ok":
+        text += (
+            f" With the zero command (page 7) ||e|| ends at "
+            f"{zero_row['final_tracking_error']:.3g} and ||thetatilde|| at "
+            f"{zero_row['final_parameter_error']:.3g}; its regressor is "
+            + (
+                "persistently exciting"
+                if zero_row.get("persistently_exciting")
+                else "not persistently exciting"
+            )
+            + f" (alpha = {zero_row['pe_alpha']:.3g})."
+        )
+    return text
+
+
+def convergence_page(
+    trajectory: Trajectory,
+    excitation: ExcitationCertificate,
+    zero_row: Mapping[str, Any] | None = None,
+) -> Figure:
+    """Page 5: ``||e||`` and ``||thetatilde||`` together, and the PE level per window."""
+    fig = _page(
+        "convergence",
+        "the lesson's section 6 in one picture: e -> 0 does not need PE, thetatilde -> 0 does",
+    )
+    grid = fig.add_gridspec(2, 1, left=0.07, right=0.80, top=0.87, bottom=0.27, hspace=0.45)
+    t = trajectory.t
+    ax = fig.add_subplot(grid[0])
+    ax.plot(
+        t,
+        _positive(trajectory.tracking_error_norm),
+        color=COLORS[0],
+        lw=1.2,
+        label="||e|| tracking error",
+    )
+    ax.plot(
+        t,
+        _positive(trajectory.parameter_error_norm),
+        color=COLORS[3],
+        lw=1.6,
+        label="||thetatilde|| parameter error",
+    )
+    _axes(ax, "Tracking error and parameter error, nominal run (log scale)", "norm (–)", log=True)
+    _outside_legend(ax)
+    ax = fig.add_subplot(grid[1])
+    starts = excitation.window_starts
+    ax.plot(
+        starts,
+        _positive(excitation.levels),
+        color=COLORS[2],
+        lw=1.3,
+        label=f"lambda_min(W(t)), T = {excitation.window:.3g} s",
+    )
+    ax.axhline(
+        excitation.alpha,
+        color=COLORS[2],
+        lw=0.8,
+        ls=":",
+        label=f"alpha = min = {excitation.alpha:.3g}",
+    )
+    ax.axhline(
+        excitation.threshold,
+        color=FAILED,
+        lw=0.9,
+        ls="--",
+        label=f"PE threshold {excitation.threshold:.3g}",
+    )
+    _axes(
+        ax,
+        "PE level: smallest eigenvalue of W(t) = int_t^(t+T) phi phi^T dtau (log scale)",
+        "lambda_min(W) (–)",
+        xlabel="window start t (s)",
+        log=True,
+    )
+    _outside_legend(ax)
+    fig.text(
+        0.07,
+        0.19,
+        _wrap(convergence_sentence(trajectory, excitation, zero_row), 150),
+        fontsize=FONT + 0.5,
+        va="top",
+        linespacing=1.4,
+    )
+    return fig
+
+
+def draw_certificates(table: RunTable, results: ReportResults) -> Figure:
+    return certificates_page(results.certificates)
+
+
+def draw_tracking(table: RunTable, results: ReportResults) -> Figure:
+    return tracking_page(results.nominal)
+
+
+def draw_parameters(table: RunTable, results: ReportResults) -> Figure:
+    return parameters_page(results.nominal, results.certificates.decrease)
+
+
+def draw_convergence(table: RunTable, results: ReportResults) -> Figure:
+    """Page 5, with the zero-command row of the excitation study when it ran."""
+    excitation = results.tables.get("excitation")
+    zero_row = None
+    if excitation is not None:
+        zero_row = next((r for r in excitation.rows if r.get("run") == "zero"), None)
+    return convergence_page(results.nominal, results.certificates.excitation, zero_row)

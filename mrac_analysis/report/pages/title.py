@@ -1,0 +1,180 @@
+"""Page 1: the scenario, its symbolic model typeset with mathtext, versions and the scenario
+hash (moved verbatim from the former ``report/figures.py``)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
+
+import sympy
+from matplotlib.figure import Figure
+
+from ...experiments.gain_sweep import gamma_label
+from ...expressions import to_mathtext
+from ..style import FONT, SMALL
+from ..style import new_page as _page
+from ..style import number as _g
+from ..style import wrap as _wrap
+from ..typeset import dotted as _dotted
+from ..typeset import hat_names as _hat_names
+from ..typeset import ordered_sum as _ordered_sum
+from ..typeset import rational as _rational
+
+if TYPE_CHECKING:
+    from ...certificates import CertificateSet
+    from ...design import Design
+
+__all__ = ["title_page"]
+
+
+def _model_equations(design: Design, certificates: CertificateSet) -> list[tuple[str, str]]:
+    """(label, mathtext) pairs for the title page, all printed from the symbolic model."""
+    plant = design.plant
+    lines: list[tuple[str, str]] = []
+    for state, equation in zip(plant.states, plant.equations, strict=True):
+        lines.append(("plant", rf"${_dotted(to_mathtext(state))} = {to_mathtext(equation)}$"))
+    regressor = r",\ ".join(to_mathtext(phi) for phi in plant.regressor)
+    lines.append(("regressor", rf"$\phi(x) = \left[{regressor}\right]^T$"))
+    params = r",\ ".join(to_mathtext(th) for th in plant.parameters)
+    true = ", ".join(f"{v:g}" for v in plant.theta)
+    lines.append(
+        ("parameters", rf"$\theta = \left[{params}\right]^T = [{true}]^T$ (unknown to the law)")
+    )
+    uncertainty = to_mathtext(plant.uncertainty())
+    lines.append(("uncertainty", rf"$\Delta(x) = \theta^T\phi(x) = {uncertainty}$"))
+    xm = [sympy.Symbol(f"xm{i + 1}") for i in range(plant.n_states)]
+    r = sympy.Symbol("r")
+    am, bm = design.reference.Am, design.reference.bm
+    for i in range(plant.n_states):
+        rhs = (
+            sum((_rational(am[i, k]) * xm[k] for k in range(plant.n_states)), sympy.S.Zero)
+            + _rational(bm[i]) * r
+        )
+        lines.append(("reference model", rf"${_dotted(to_mathtext(xm[i]))} = {to_mathtext(rhs)}$"))
+    lines.append(("command", rf"$r(t) = {to_mathtext(design.reference.command)}$"))
+    hats = _hat_names(plant.parameters)
+    law = _ordered_sum(design.control_law_terms(), hats)
+    lines.append(("control law", rf"$u = {law}$"))
+    e = [sympy.Symbol(f"e{i + 1}") for i in range(plant.n_states)]
+    exact = certificates.lyapunov.P_exact
+    if exact is not None:
+        p_mat = sympy.Matrix(
+            [[sympy.Rational(v.numerator, v.denominator) for v in row] for row in exact]
+        )
+    else:
+        p_mat = sympy.Matrix(design.P.tolist())
+    b_vec = sympy.Matrix([_rational(v) for v in plant.b])
+    sigma_expr = (sympy.Matrix([e]) * p_mat * b_vec)[0, 0]
+    sigma_sym = sympy.Symbol("sigma_e")
+    sigma_text = to_mathtext(sigma_expr).replace(r"\frac", r"\dfrac")
+    lines.append(("adaptation signal", rf"$\sigma_e = e^T P b = {sigma_text}$"))
+    gamma = design.gamma
+    for i, th in enumerate(plant.parameters):
+        update = (
+            sum(
+                (_rational(gamma[i, j]) * plant.regressor[j] for j in range(plant.n_parameters)),
+                sympy.S.Zero,
+            )
+            * sigma_sym
+        )
+        hat = hats[sympy.Symbol(f"{th.name}_hat")]
+        rate = to_mathtext(update, {sigma_sym: r"\sigma_e"})
+        lines.append(("adaptive law", rf"${_dotted(hat)} = {rate}$"))
+    return lines
+
+
+def title_page(
+    design: Design,
+    certificates: CertificateSet,
+    versions: Mapping[str, str],
+    *,
+    experiments: Sequence[str] = (),
+    pages: Sequence[str] = (),
+) -> Figure:
+    """Page 1: scenario, symbolic model typeset with mathtext, versions and the scenario hash."""
+    fig = _page("title", f"scenario {design.name}" + (f" — {design.title}" if design.title else ""))
+    law = design.law
+    y = 0.86
+    fig.text(
+        0.04,
+        y,
+        "Model (printed from the symbolic structure analysis)",
+        fontsize=FONT + 2,
+        weight="bold",
+    )
+    y -= 0.045
+    previous = ""
+    for label, equation in _model_equations(design, certificates):
+        tall = r"\dfrac" in equation
+        if tall:
+            y -= 0.012
+        if label != previous:
+            fig.text(0.05, y, label, fontsize=FONT, color="0.3", va="center")
+        fig.text(0.19, y, equation, fontsize=FONT + 2, va="center")
+        previous = label
+        y -= 0.054 if tall else 0.042
+    if law.name != "gradient":
+        fig.text(0.05, y, "law", fontsize=FONT, color="0.3", va="center")
+        fig.text(
+            0.19,
+            y,
+            _wrap(f"{law.describe()} modifies the gradient rate above: {law.guarantee}", 90),
+            fontsize=FONT,
+            va="center",
+        )
+        y -= 0.05
+    settings = design.simulation
+    details = [
+        f"Gamma = {gamma_label(design.gamma)},  Q = {gamma_label(design.Q)}",
+        f"x(0) = {_g(design.initial_state.tolist(), 6)},  xm(0) = "
+        f"{_g(design.reference.initial_state.tolist(), 6)},  "
+        f"thetahat(0) = {_g(design.initial_estimate.tolist(), 6)}",
+        f"kx* = {_g(design.gains.kx.tolist(), 6)},  kr* = {_g(design.gains.kr, 6)}",
+        f"integrator {settings.method}, dt = {settings.dt:g} s, t_final = {settings.t_final:g} s"
+        + (
+            f", sample period {settings.sample_period:g} s"
+            if settings.sample_period is not None
+            else ""
+        ),
+        f"adaptive law: {law.describe()}",
+    ]
+    fig.text(0.05, y - 0.01, "settings", fontsize=FONT, color="0.3", va="top")
+    fig.text(0.19, y - 0.01, "\n".join(details), fontsize=FONT, va="top", linespacing=1.5)
+
+    x = 0.70
+    fig.text(x, 0.86, "Reproducibility", fontsize=FONT + 2, weight="bold")
+    digest = design.scenario_hash
+    fig.text(
+        x,
+        0.83,
+        f"scenario hash (SHA-256)\n{digest[:32]}\n{digest[32:]}",
+        fontsize=SMALL,
+        family="monospace",
+        va="top",
+        linespacing=1.4,
+    )
+    version_lines = [f"{name:<14}{value}" for name, value in versions.items()]
+    fig.text(x, 0.74, "software versions", fontsize=FONT, color="0.3", va="top")
+    fig.text(
+        x,
+        0.715,
+        "\n".join(version_lines),
+        fontsize=SMALL,
+        family="monospace",
+        va="top",
+        linespacing=1.4,
+    )
+    if experiments:
+        fig.text(x, 0.40, "experiments run", fontsize=FONT, color="0.3", va="top")
+        fig.text(x, 0.375, _wrap(", ".join(experiments), 42), fontsize=FONT, va="top")
+    if pages:
+        fig.text(x, 0.31, "pages", fontsize=FONT, color="0.3", va="top")
+        fig.text(
+            x,
+            0.285,
+            "\n".join(f"{i}. {title}" for i, title in enumerate(pages, start=1)),
+            fontsize=FONT,
+            va="top",
+            linespacing=1.35,
+        )
+    return fig

@@ -1,0 +1,267 @@
+"""The report's look: page size, fonts, colours, and the helpers every page draws with.
+
+Figures are built with :class:`~matplotlib.figure.Figure` directly (no pyplot state), so they
+work under any backend and in threads. Every axis is titled and labelled, with ``(s)`` for time
+and ``(–)`` for the lesson's dimensionless signals. A page's section title is the one its study
+declares (:class:`~mrac_analysis.experiments.registry.Page`); the title page's is
+:data:`REPORT_TITLE`.
+"""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from ..experiments.registry import registered_studies
+from ..experiments.table import RunTable
+
+__all__ = [
+    "COLORS",
+    "FAILED",
+    "FONT",
+    "GOOD",
+    "PAGE_SIZE",
+    "REPORT_TITLE",
+    "SMALL",
+    "SUBTITLE_LENGTH",
+    "TIME_LABEL",
+    "axes",
+    "finite",
+    "legend",
+    "legend_above",
+    "lines",
+    "matrix",
+    "new_page",
+    "number",
+    "ok_runs",
+    "outside_legend",
+    "page_title",
+    "plain_text",
+    "positive",
+    "run_colors",
+    "status_note",
+    "table",
+    "unavailable_page",
+    "wrap",
+]
+
+PAGE_SIZE = (11.69, 8.27)
+"""A4 landscape, inches."""
+
+REPORT_TITLE = "Model-reference adaptive control report"
+"""Section title of the title page (page 1)."""
+
+FONT = 9.0
+SUBTITLE_LENGTH = 170
+"""Most characters of a page's subtitle line (about the page width at its font size)."""
+SMALL = 8.0
+COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf")
+TIME_LABEL = "t (s)"
+FAILED = "#b00000"
+GOOD = "#dff0d8"
+
+
+def page_title(key: str) -> str:
+    """The section title of page ``key``: :data:`REPORT_TITLE` for ``"title"``, else the one a
+    registered study declares for it."""
+    if key == "title":
+        return REPORT_TITLE
+    for study in registered_studies():
+        for page in study.pages:
+            if page.key == key:
+                return page.title
+    raise KeyError(f"no registered study has a page {key!r}")
+
+
+def plain_text(text: object) -> str:
+    """``text`` as typed, for any figure text: never read as mathtext.
+
+    Scenario names, titles, command names and run labels are plain text; matplotlib parses a
+    string with an even number of unescaped ``$`` as mathtext, where ``\\frac{1}{`` fails to
+    parse and deeply nested braces exhaust the recursion limit. With every ``$`` escaped no
+    mathtext parsing happens (backslashes, ``^``, ``_`` and braces then show as typed), and
+    matplotlib shows ``\\$`` as ``$``. The title page's equations, printed by
+    :func:`~mrac_analysis.expressions.to_mathtext` from the symbolic model, are the only text
+    drawn as mathtext.
+    """
+    return str(text).replace("$", r"\$")
+
+
+def new_page(key: str, subtitle: str = "") -> Figure:
+    """A blank A4 page with the section title of page ``key`` and an optional subtitle line."""
+    fig = Figure(figsize=PAGE_SIZE)
+    fig.text(0.04, 0.955, page_title(key), fontsize=15, weight="bold", va="baseline")
+    if subtitle:
+        if len(subtitle) > SUBTITLE_LENGTH:  # one line; the PDF's metadata keeps the whole title
+            subtitle = subtitle[: SUBTITLE_LENGTH - 1] + "…"
+        fig.text(0.04, 0.925, plain_text(subtitle), fontsize=FONT + 1, va="baseline", color="0.25")
+    return fig
+
+
+def axes(ax: Axes, title: str, ylabel: str, *, xlabel: str = TIME_LABEL, log: bool = False) -> Axes:
+    ax.set_title(plain_text(title), fontsize=FONT + 1, loc="left")
+    ax.set_xlabel(xlabel, fontsize=FONT)
+    ax.set_ylabel(ylabel, fontsize=FONT)
+    ax.tick_params(labelsize=SMALL)
+    if log:
+        ax.set_yscale("log")
+    ax.grid(True, which="major", alpha=0.3)
+    return ax
+
+
+def legend(ax: Axes, **kwargs: Any) -> None:
+    """A small legend in the best free corner, translucent so no data is hidden."""
+    options: dict[str, Any] = {"fontsize": SMALL, "framealpha": 0.85, "loc": "best"}
+    options.update(kwargs)
+    ax.legend(**options)
+
+
+def legend_above(ax: Axes, **kwargs: Any) -> None:
+    """A legend above the axes on the right (titles are left-aligned), clear of the data."""
+    labels = ax.get_legend_handles_labels()[1]
+    options: dict[str, Any] = {
+        "fontsize": SMALL,
+        "loc": "lower right",
+        "bbox_to_anchor": (1.0, 1.0),
+        "borderaxespad": 0.15,
+        "frameon": False,
+        "ncol": len(labels),
+        "handlelength": 1.8,
+        "columnspacing": 1.0,
+    }
+    options.update(kwargs)
+    ax.legend(**options)
+
+
+def outside_legend(ax: Axes, **kwargs: Any) -> None:
+    """A legend to the right of the axes, where it cannot cover data."""
+    options: dict[str, Any] = {
+        "fontsize": SMALL,
+        "loc": "upper left",
+        "bbox_to_anchor": (1.01, 1.0),
+        "borderaxespad": 0.0,
+        "frameon": False,
+    }
+    options.update(kwargs)
+    ax.legend(**options)
+
+
+def positive(values: Any) -> Any:
+    """Values for a log axis: zeros (exact convergence) drawn at the smallest positive float."""
+    out = np.asarray(values, dtype=float)
+    return np.where(out > 0, out, np.nan)
+
+
+def number(value: Any, digits: int = 4) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(number(v, digits) for v in value) + "]"
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        f = float(value)
+        if math.isnan(f):
+            return "–"
+        return f"{f:.{digits}g}"
+    return str(value)
+
+
+def matrix(m: Any, digits: int = 10) -> str:
+    rows = np.atleast_2d(np.asarray(m, dtype=float))
+    return "[" + "; ".join(", ".join(f"{v:.{digits}g}" for v in row) for row in rows) + "]"
+
+
+def wrap(text: str, width: int) -> str:
+    return "\n".join(textwrap.fill(part, width) for part in text.split("\n"))
+
+
+def lines(text: str) -> int:
+    return text.count("\n") + 1
+
+
+def table(
+    fig: Figure,
+    rect: tuple[float, float, float],
+    header: Sequence[str],
+    cells: Sequence[Sequence[str]],
+    *,
+    col_widths: Sequence[float],
+    font: float = FONT,
+    line_height: float = 0.028,
+    failed_rows: Sequence[int] = (),
+    highlight: Mapping[tuple[int, int], str] | None = None,
+) -> float:
+    """A real table (text cells) below ``rect = (left, top, width)``; failed rows in dark red.
+
+    Each row is as tall as its longest wrapped cell. Returns the bottom of the table (figure
+    coordinates).
+    """
+    heights = [max(lines(c) for c in header)] + [max(lines(c) for c in row) for row in cells]
+    total = sum(heights) + 0.4 * len(heights)
+    left, top, width = rect
+    bottom = top - line_height * total
+    ax = fig.add_axes((left, bottom, width, top - bottom))
+    ax.axis("off")
+    table = ax.table(
+        cellText=[[plain_text(c) for c in row] for row in cells],
+        colLabels=[plain_text(h) for h in header],
+        colWidths=list(col_widths),
+        loc="upper center",
+        cellLoc="left",
+        colLoc="left",
+    )
+    table.auto_set_font_size(False)
+    table.set_fontsize(font)
+    for (r, c), cell in table.get_celld().items():
+        cell.set_height((heights[r] + 0.4) / total)
+        cell.set_edgecolor("0.75")
+        cell.PAD = 0.03
+        if r == 0:
+            cell.set_text_props(weight="bold")
+            cell.set_facecolor("0.92")
+        elif r - 1 in failed_rows:
+            cell.get_text().set_color(FAILED)
+        if highlight and (r - 1, c) in highlight:
+            cell.set_facecolor(highlight[(r - 1, c)])
+    return bottom
+
+
+def status_note(rows: Sequence[Mapping[str, Any]]) -> str:
+    failed = [row for row in rows if row.get("status") not in (None, "ok")]
+    if not failed:
+        return ""
+    return "Failed runs (not plotted): " + "; ".join(
+        f"{row.get('run')}: {row.get('status')}" for row in failed
+    )
+
+
+def ok_runs(table: RunTable) -> list[Mapping[str, Any]]:
+    return [row for row in table.rows if row.get("status") == "ok"]
+
+
+def run_colors(table: RunTable) -> dict[str, str]:
+    return {str(row["run"]): COLORS[k % len(COLORS)] for k, row in enumerate(table.rows)}
+
+
+def finite(value: Any) -> bool:
+    try:
+        return math.isfinite(float(value))
+    except (TypeError, ValueError):
+        return False
+
+
+def unavailable_page(key: str, reason: str) -> Figure:
+    """A page that says clearly why its content is missing."""
+    fig = new_page(key)
+    fig.text(0.07, 0.80, "not available", fontsize=14, color=FAILED, weight="bold", va="top")
+    fig.text(
+        0.07, 0.74, wrap(plain_text(f"not available: {reason}"), 120), fontsize=FONT + 1, va="top"
+    )
+    return fig
