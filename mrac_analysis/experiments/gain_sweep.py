@@ -20,7 +20,7 @@ from ..exceptions import ScenarioError
 from ..scenario import design_with
 from ..validation import as_positive_definite, describe
 from .registry import Option, Page, Study, StudyContext
-from .runs import METRIC_COLUMNS, run_design
+from .runs import RUN_COLUMNS, run_design
 from .table import RunTable
 
 if TYPE_CHECKING:
@@ -39,15 +39,7 @@ __all__ = [
 DEFAULT_GAMMAS: tuple[tuple[float, ...], ...] = ((2, 2), (8, 8), (30, 30))
 """The gains of lesson problem 7 (diagonal entries)."""
 
-GAIN_SWEEP_COLUMNS: tuple[str, ...] = (
-    "experiment",
-    "run",
-    "law",
-    "gamma",
-    "dt",
-    *METRIC_COLUMNS,
-    "status",
-)
+GAIN_SWEEP_COLUMNS: tuple[str, ...] = RUN_COLUMNS
 """Columns of the :func:`gain_sweep` table."""
 
 

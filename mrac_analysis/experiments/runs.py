@@ -11,7 +11,14 @@ from ..design import Design
 from ..simulation import Trajectory
 from ..simulation.run import nonfinite_error, run_metrics, run_raw, trajectory_from_raw
 
-__all__ = ["METRIC_COLUMNS", "command_text", "design_labels", "run_design", "run_row"]
+__all__ = [
+    "METRIC_COLUMNS",
+    "RUN_COLUMNS",
+    "command_text",
+    "design_labels",
+    "run_design",
+    "run_row",
+]
 
 METRIC_COLUMNS: tuple[str, ...] = (
     "peak_tracking_error",
@@ -24,6 +31,17 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "time_saturated",
 )
 """Metric columns of every run row (the fields of :class:`~mrac_analysis.simulation.RunMetrics`)."""
+
+RUN_COLUMNS: tuple[str, ...] = (
+    "experiment",
+    "run",
+    "law",
+    "gamma",
+    "dt",
+    *METRIC_COLUMNS,
+    "status",
+)
+"""Columns of a study whose runs differ in the law or the gain (the gain sweep, the variants)."""
 
 
 def run_design(design: Design, **labels: Any) -> tuple[dict[str, Any], Trajectory | None]:

@@ -46,7 +46,7 @@ from ..scenario import design_from_document, load_scenario
 from ..simulation.precompile import precompile
 from ..validation import as_text, describe
 from .registry import Option, Page, Study, StudyContext
-from .runs import METRIC_COLUMNS, run_design
+from .runs import RUN_COLUMNS, run_design
 from .table import RunTable
 from .variants_table import (
     REPORT_KEY,
@@ -111,15 +111,7 @@ the smooth operator's inner ball. The radius is rounded up to two significant di
 label stays readable (``projection(bound=2.6)`` for the lesson's ``||theta|| = 1.26``).
 """
 
-VARIANTS_COLUMNS: tuple[str, ...] = (
-    "experiment",
-    "run",
-    "law",
-    "gamma",
-    "dt",
-    *METRIC_COLUMNS,
-    "status",
-)
+VARIANTS_COLUMNS: tuple[str, ...] = RUN_COLUMNS
 """Columns of the :func:`variant_comparison` table."""
 
 DEFAULT_VARIANTS_SCENARIO = "robust-variants"

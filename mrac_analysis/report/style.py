@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import textwrap
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -21,10 +21,14 @@ from matplotlib.figure import Figure
 from ..experiments.registry import registered_studies
 from ..experiments.table import RunTable
 
+if TYPE_CHECKING:
+    from ..simulation import Trajectory
+
 __all__ = [
     "COLORS",
     "FAILED",
     "FONT",
+    "FULL_WIDTH",
     "GOOD",
     "PAGE_SIZE",
     "REPORT_TITLE",
@@ -32,6 +36,8 @@ __all__ = [
     "SUBTITLE_LENGTH",
     "TIME_LABEL",
     "axes",
+    "estimates",
+    "figure_legend",
     "finite",
     "legend",
     "legend_above",
@@ -65,6 +71,8 @@ COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17
 TIME_LABEL = "t (s)"
 FAILED = "#b00000"
 GOOD = "#dff0d8"
+FULL_WIDTH = (0.04, 0.885, 0.92)
+"""``(left, top, width)`` of a table across the page under its title."""
 
 
 def page_title(key: str) -> str:
@@ -122,34 +130,57 @@ def legend(ax: Axes, **kwargs: Any) -> None:
     ax.legend(**options)
 
 
+def _legend_outside(ax: Axes, loc: str, anchor: tuple[float, float], **kwargs: Any) -> None:
+    """A frameless legend placed at ``anchor`` (axes coordinates) outside the data."""
+    options: dict[str, Any] = {"fontsize": SMALL, "loc": loc, "bbox_to_anchor": anchor}
+    options["frameon"] = False
+    options.update(kwargs)
+    ax.legend(**options)
+
+
+def figure_legend(fig: Figure, ax: Axes, y: float, *, columns: int | None = None) -> None:
+    """The labels of ``ax`` as one legend for the page, centred at height ``y`` (figure
+    coordinates), in one row of at most ``columns``; nothing when ``ax`` has no labels."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        fig.legend(
+            handles,
+            labels,
+            loc="lower center",
+            bbox_to_anchor=(0.5, y),
+            ncol=min(len(labels), columns or len(labels)),
+            fontsize=FONT,
+            frameon=False,
+        )
+
+
 def legend_above(ax: Axes, **kwargs: Any) -> None:
     """A legend above the axes on the right (titles are left-aligned), clear of the data."""
     labels = ax.get_legend_handles_labels()[1]
-    options: dict[str, Any] = {
-        "fontsize": SMALL,
-        "loc": "lower right",
-        "bbox_to_anchor": (1.0, 1.0),
-        "borderaxespad": 0.15,
-        "frameon": False,
-        "ncol": len(labels),
-        "handlelength": 1.8,
-        "columnspacing": 1.0,
-    }
-    options.update(kwargs)
-    ax.legend(**options)
+    options: dict[str, Any] = {"borderaxespad": 0.15, "ncol": len(labels), "handlelength": 1.8}
+    options.update(columnspacing=1.0, **kwargs)
+    _legend_outside(ax, "lower right", (1.0, 1.0), **options)
 
 
 def outside_legend(ax: Axes, **kwargs: Any) -> None:
     """A legend to the right of the axes, where it cannot cover data."""
-    options: dict[str, Any] = {
-        "fontsize": SMALL,
-        "loc": "upper left",
-        "bbox_to_anchor": (1.01, 1.0),
-        "borderaxespad": 0.0,
-        "frameon": False,
-    }
-    options.update(kwargs)
-    ax.legend(**options)
+    _legend_outside(ax, "upper left", (1.01, 1.0), **{"borderaxespad": 0.0, **kwargs})
+
+
+def estimates(ax: Axes, trajectory: Trajectory, *, first_color: int = 0) -> None:
+    """Each parameter's estimate ``thetahat_j(t)`` and its true value (dashed), one colour each."""
+    for j, name in enumerate(trajectory.parameter_names):
+        color = COLORS[(j + first_color) % len(COLORS)]
+        ax.plot(
+            trajectory.t, trajectory.theta_hat[:, j], color=color, lw=1.3, label=f"{name} estimate"
+        )
+        ax.axhline(
+            trajectory.theta[j],
+            color=color,
+            lw=0.9,
+            ls="--",
+            label=f"{name} true = {trajectory.theta[j]:g}",
+        )
 
 
 def positive(values: Any) -> Any:
@@ -195,14 +226,16 @@ def table(
     col_widths: Sequence[float],
     font: float = FONT,
     line_height: float = 0.028,
-    failed_rows: Sequence[int] = (),
+    runs: Sequence[Mapping[str, Any]] = (),
     highlight: Mapping[tuple[int, int], str] | None = None,
 ) -> float:
-    """A real table (text cells) below ``rect = (left, top, width)``; failed rows in dark red.
+    """A real table (text cells) below ``rect = (left, top, width)``.
 
-    Each row is as tall as its longest wrapped cell. Returns the bottom of the table (figure
+    ``runs`` are the rows' runs: the row of a run whose status is not ``"ok"`` is drawn in dark
+    red. Each row is as tall as its longest wrapped cell. Returns the bottom of the table (figure
     coordinates).
     """
+    failed_rows = [i for i, run in enumerate(runs) if run.get("status") != "ok"]
     heights = [max(lines(c) for c in header)] + [max(lines(c) for c in row) for row in cells]
     total = sum(heights) + 0.4 * len(heights)
     left, top, width = rect

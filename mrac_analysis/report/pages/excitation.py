@@ -10,8 +10,10 @@ from typing import TYPE_CHECKING
 from matplotlib.figure import Figure
 
 from ...experiments.table import RunTable
-from ..style import COLORS, FONT, SMALL, plain_text
+from ..style import FONT, FULL_WIDTH, SMALL, plain_text
 from ..style import axes as _axes
+from ..style import estimates as _estimates
+from ..style import figure_legend as _figure_legend
 from ..style import legend as _legend
 from ..style import new_page as _page
 from ..style import number as _g
@@ -65,16 +67,8 @@ def zero_command_page(table: RunTable, *, zero: str = "zero") -> Figure:
                 _wrap(str(row.get("status")), 20),
             ]
         )
-    failed = [i for i, row in enumerate(table.rows) if row.get("status") != "ok"]
-    bottom = _table(
-        fig,
-        (0.04, 0.885, 0.92),
-        header,
-        cells,
-        failed_rows=failed,
-        font=SMALL,
-        col_widths=[0.06, 0.21, 0.08, 0.11, 0.08, 0.06, 0.04, 0.12, 0.12, 0.12],
-    )
+    widths = [0.06, 0.21, 0.08, 0.11, 0.08, 0.06, 0.04, 0.12, 0.12, 0.12]
+    bottom = _table(fig, FULL_WIDTH, header, cells, runs=table.rows, font=SMALL, col_widths=widths)
     top = bottom - 0.11
     grid = fig.add_gridspec(
         2, 2, left=0.07, right=0.97, top=top, bottom=0.19, hspace=0.6, wspace=0.2
@@ -106,18 +100,7 @@ def zero_command_page(table: RunTable, *, zero: str = "zero") -> Figure:
             )
     zero_run = table.trajectories.get(zero)
     if zero_run is not None:
-        for j, name in enumerate(zero_run.parameter_names):
-            color = COLORS[(j + 3) % len(COLORS)]
-            ax_hat.plot(
-                zero_run.t, zero_run.theta_hat[:, j], color=color, lw=1.3, label=f"{name} estimate"
-            )
-            ax_hat.axhline(
-                zero_run.theta[j],
-                color=color,
-                lw=0.9,
-                ls="--",
-                label=f"{name} true = {zero_run.theta[j]:g}",
-            )
+        _estimates(ax_hat, zero_run, first_color=3)
     _axes(ax_e, "Tracking-error norm ||e|| (log scale)", "||e|| (–)", log=True)
     _axes(ax_th, "Parameter-error norm ||thetatilde|| (log scale)", "||thetatilde|| (–)", log=True)
     _axes(ax_hat, f"Estimates with the {zero} command, and true theta", "theta (–)")
@@ -131,17 +114,7 @@ def zero_command_page(table: RunTable, *, zero: str = "zero") -> Figure:
     )
     if ax_hat.get_legend_handles_labels()[0]:
         _legend(ax_hat, ncol=2)
-    handles, labels = ax_e.get_legend_handles_labels()
-    if handles:
-        fig.legend(
-            handles,
-            labels,
-            loc="lower center",
-            bbox_to_anchor=(0.5, top + 0.035),
-            ncol=len(labels),
-            fontsize=FONT,
-            frameon=False,
-        )
+    _figure_legend(fig, ax_e, top + 0.035)
     zero_cert = certificates.get(zero)
     zero_row = next((r for r in table.rows if r.get("run") == zero), None)
     if zero_cert is not None and zero_row is not None:

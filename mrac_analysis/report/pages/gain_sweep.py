@@ -10,6 +10,7 @@ from matplotlib.figure import Figure
 from ...experiments.table import RunTable
 from ..style import FONT, GOOD
 from ..style import axes as _axes
+from ..style import figure_legend as _figure_legend
 from ..style import new_page as _page
 from ..style import number as _g
 from ..style import ok_runs as _ok_runs
@@ -51,7 +52,6 @@ def gain_sweep_page(table: RunTable) -> Figure:
         [str(row["run"])] + [_g(row.get(m)) for m in metrics] + [_wrap(str(row["status"]), 26)]
         for row in table.rows
     ]
-    failed = [i for i, row in enumerate(table.rows) if row.get("status") != "ok"]
     highlight: dict[tuple[int, int], str] = {}
     ok = _ok_runs(table)
     for c, metric in enumerate(metrics, start=1):
@@ -64,7 +64,7 @@ def gain_sweep_page(table: RunTable) -> Figure:
         (0.04, 0.885, 0.58),
         header,
         cells,
-        failed_rows=failed,
+        runs=table.rows,
         highlight=highlight,
         col_widths=[0.16, 0.12, 0.12, 0.12, 0.12, 0.16, 0.20],
         line_height=0.032,
@@ -112,17 +112,7 @@ def gain_sweep_page(table: RunTable) -> Figure:
     _axes(
         axes[3], "Parameter-error norm ||thetatilde|| (log scale)", "||thetatilde|| (–)", log=True
     )
-    handles, labels = axes[0].get_legend_handles_labels()
-    if handles:
-        fig.legend(
-            handles,
-            labels,
-            loc="lower center",
-            bbox_to_anchor=(0.5, 0.585),
-            ncol=len(labels),
-            fontsize=FONT,
-            frameon=False,
-        )
+    _figure_legend(fig, axes[0], 0.585)
     return fig
 
 

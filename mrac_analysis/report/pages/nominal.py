@@ -14,6 +14,7 @@ from matplotlib.figure import Figure
 
 from ..style import COLORS, FAILED, FONT, GOOD
 from ..style import axes as _axes
+from ..style import estimates as _estimates
 from ..style import legend as _legend
 from ..style import legend_above as _legend_above
 from ..style import matrix as _matrix
@@ -203,16 +204,7 @@ def parameters_page(trajectory: Trajectory, decrease: DecreaseCertificate) -> Fi
     )
     t = trajectory.t
     ax = fig.add_subplot(grid[0, 0])
-    for j, name in enumerate(trajectory.parameter_names):
-        color = COLORS[j % len(COLORS)]
-        ax.plot(t, trajectory.theta_hat[:, j], color=color, lw=1.3, label=f"{name} estimate")
-        ax.axhline(
-            trajectory.theta[j],
-            color=color,
-            lw=0.9,
-            ls="--",
-            label=f"{name} true = {trajectory.theta[j]:g}",
-        )
+    _estimates(ax, trajectory)
     _axes(ax, "Estimates thetahat and true theta", "theta (–)")
     _legend(ax, ncol=2)
     ax = fig.add_subplot(grid[0, 1])

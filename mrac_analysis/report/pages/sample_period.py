@@ -96,16 +96,10 @@ def sample_period_page(table: RunTable) -> Figure:
         ]
         for r in rows
     ]
-    failed = [i for i, r in enumerate(rows) if r.get("status") != "ok"]
+    widths = [0.23, 0.10, 0.09, 0.16, 0.14, 0.28]
+    rect = (0.56, 0.80, 0.41)
     bottom = _table(
-        fig,
-        (0.56, 0.80, 0.41),
-        header,
-        cells,
-        failed_rows=failed,
-        font=SMALL,
-        col_widths=[0.23, 0.10, 0.09, 0.16, 0.14, 0.28],
-        line_height=0.0205,
+        fig, rect, header, cells, runs=rows, font=SMALL, col_widths=widths, line_height=0.0205
     )
     lines = []
     if _finite(meta.get("reference_dt")):

@@ -8,9 +8,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from ...experiments.runs import METRIC_COLUMNS
 from ...experiments.table import RunTable
-from ..style import FONT, SMALL, plain_text
+from ..style import FONT, FULL_WIDTH, SMALL, plain_text
 from ..style import axes as _axes
+from ..style import figure_legend as _figure_legend
 from ..style import finite as _finite
 from ..style import new_page as _page
 from ..style import number as _g
@@ -46,15 +48,7 @@ def variants_page(table: RunTable, *, scenario: str = "") -> Figure:
         "peak\n|u|",
         "status",
     ]
-    metrics = (
-        "peak_tracking_error",
-        "final_tracking_error",
-        "rms_tracking_error",
-        "final_parameter_error",
-        "max_theta_hat_norm",
-        "drift_rate",
-        "peak_control",
-    )
+    metrics = tuple(m for m in METRIC_COLUMNS if m != "time_saturated")
     rows = list(table.rows)
     cells = [
         [_wrap(str(row.get("run", row.get("law"))), 30)]
@@ -62,16 +56,9 @@ def variants_page(table: RunTable, *, scenario: str = "") -> Figure:
         + [_wrap(str(row.get("status")), 22)]
         for row in rows
     ]
-    failed = [i for i, row in enumerate(rows) if row.get("status") != "ok"]
+    widths = [0.20, 0.09, 0.09, 0.09, 0.12, 0.11, 0.11, 0.08, 0.11]
     bottom = _table(
-        fig,
-        (0.04, 0.885, 0.92),
-        header,
-        cells,
-        failed_rows=failed,
-        font=SMALL,
-        col_widths=[0.20, 0.09, 0.09, 0.09, 0.12, 0.11, 0.11, 0.08, 0.11],
-        line_height=0.032,
+        fig, FULL_WIDTH, header, cells, runs=rows, font=SMALL, col_widths=widths, line_height=0.032
     )
     sentence = " ".join(s for s in (_variants_sentence(rows), _status_note(rows)) if s)
     fig.text(0.04, bottom - 0.015, _wrap(plain_text(sentence), 170), fontsize=FONT, va="top")
@@ -97,17 +84,7 @@ def variants_page(table: RunTable, *, scenario: str = "") -> Figure:
         )
     _axes(ax_th, "Estimate norm ||thetahat|| (drift shows as growth)", "||thetahat|| (–)")
     _axes(ax_e, "Tracking-error norm ||e|| (log scale)", "||e|| (–)", log=True)
-    handles, labels = ax_th.get_legend_handles_labels()
-    if handles:
-        fig.legend(
-            handles,
-            labels,
-            loc="lower center",
-            bbox_to_anchor=(0.5, 0.045),
-            ncol=min(len(labels), 5),
-            fontsize=FONT,
-            frameon=False,
-        )
+    _figure_legend(fig, ax_th, 0.045, columns=5)
     return fig
 
 
