@@ -629,3 +629,20 @@ def test_title_page_control_law_keeps_the_lessons_order(
         expected -= x1**3
     assert sympy.expand(law - expected) == 0
     assert typeset.ordered_sum((), {}) == "0"
+
+
+def test_experiments_config_takes_the_registered_studies_fields() -> None:
+    """The fields are the studies' options (a misspelt one is refused, naming it); a copy, a
+    pickle and a replace keep what was given; unset fields read as the study's default."""
+    import pickle
+
+    with pytest.raises(TypeError, match=r"unexpected keyword argument 'gamas'.*gammas"):
+        ExperimentsConfig(gamas=((2, 2),))
+    config = ExperimentsConfig(run=("nominal", "gain_sweep"), gammas=((3, 3),))
+    assert pickle.loads(pickle.dumps(config)) == config
+    assert config.replace(dts=(1e-2, 1e-3)).gammas == ((3, 3),)
+    assert config.replace(run=("nominal",)).run == ("nominal",)
+    assert config.dts == (1e-2, 5e-3, 2e-3, 1e-3, 5e-4) and config.pe_window is None
+    assert config != ExperimentsConfig(run=("nominal", "gain_sweep"))
+    with pytest.raises(AttributeError):
+        config.gammas = ()  # type: ignore[misc]

@@ -267,6 +267,9 @@ class ExperimentsConfig:
         values = ", ".join(f"{name}={value!r}" for name, value in self.values.items())
         return f"ExperimentsConfig(run={self.run!r}{', ' if values else ''}{values})"
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_config, (self.run, dict(self.values)))
+
     def settings(self) -> dict[str, Any]:
         """Every field, given or default."""
         return {name: getattr(self, name) for name in {**_fields(), **self.values}}
@@ -279,6 +282,10 @@ class ExperimentsConfig:
     def runs(self, name: str) -> bool:
         """Whether experiment ``name`` is selected."""
         return name in self.run
+
+
+def _config(run: tuple[str, ...], values: dict[str, Any]) -> ExperimentsConfig:
+    return ExperimentsConfig(run=run, **values)
 
 
 def register_study(study: Study) -> Study:
