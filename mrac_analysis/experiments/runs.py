@@ -5,11 +5,20 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from ..design import Design
 from ..simulation import Trajectory
 from ..simulation.run import nonfinite_error, run_metrics, run_raw, trajectory_from_raw
 
-__all__ = ["METRIC_COLUMNS", "run_design", "run_row"]
+__all__ = [
+    "METRIC_COLUMNS",
+    "RUN_COLUMNS",
+    "command_text",
+    "design_labels",
+    "run_design",
+    "run_row",
+]
 
 METRIC_COLUMNS: tuple[str, ...] = (
     "peak_tracking_error",
@@ -22,6 +31,17 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "time_saturated",
 )
 """Metric columns of every run row (the fields of :class:`~mrac_analysis.simulation.RunMetrics`)."""
+
+RUN_COLUMNS: tuple[str, ...] = (
+    "experiment",
+    "run",
+    "law",
+    "gamma",
+    "dt",
+    *METRIC_COLUMNS,
+    "status",
+)
+"""Columns of a study whose runs differ in the law or the gain (the gain sweep, the variants)."""
 
 
 def run_design(design: Design, **labels: Any) -> tuple[dict[str, Any], Trajectory | None]:
@@ -45,3 +65,21 @@ def run_design(design: Design, **labels: Any) -> tuple[dict[str, Any], Trajector
 def run_row(design: Design, **labels: Any) -> dict[str, Any]:
     """The row of :func:`run_design` alone."""
     return run_design(design, **labels)[0]
+
+
+def command_text(design: Design) -> str:
+    """The command ``r(t)`` as the scenario wrote it (else as the design holds it)."""
+    raw = design.document.get("command", {}).get("r")
+    return str(raw) if raw is not None else str(design.reference.command)
+
+
+def design_labels(design: Design) -> dict[str, Any]:
+    """Summary cells a study's rows may leave out, when they are the design's own settings."""
+    return {
+        "scenario": design.name,
+        "law": design.law.name,
+        "gamma": [float(v) for v in np.diag(design.gamma)],
+        "dt": design.simulation.dt,
+        "command": command_text(design),
+        "method": design.simulation.method,
+    }
