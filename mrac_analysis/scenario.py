@@ -5,50 +5,35 @@ Nothing in a scenario is ever executed: expressions go through the whitelist par
 :mod:`mrac_analysis.validation`. Every error is a :class:`~mrac_analysis.exceptions.ScenarioError`
 naming the file (when there is one) and the key at fault.
 
-This module assembles a design from its tables and edits designs (:func:`make_design`,
-:func:`design_with`); where the text comes from is :mod:`mrac_analysis.scenario_source`, each
-table's validation :mod:`mrac_analysis.scenario_tables`, and the keys of the format
-:mod:`mrac_analysis.schema`.
+This is the public loader: :mod:`mrac_analysis.scenario_build` validates every table but the
+report's ``[experiments]``, which is checked here against the registered studies
+(:mod:`mrac_analysis.experiments`) at load time, so that a typo in it is an error for every
+command, not only when a report runs.
 """
 
 from __future__ import annotations
 
-import copy
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import sympy
-
+from . import scenario_build as _build
 from .design import Design
-from .exceptions import ScenarioError
-from .laws import LAWS, law_from_options
-from .reference import ReferenceModel, ideal_gains
-from .scenario_source import (
+from .scenario_build import (
     BUILTIN_SCENARIOS,
     DEFAULT_SCENARIO,
+    MAX_EXPANDED_TERMS,
+    MAX_NAME_LENGTH,
     MAX_PATH_LABEL,
     MAX_SCENARIO_BYTES,
-    parse_toml,
+    MAX_SEED,
+    MAX_TITLE_LENGTH,
+    WHOLE_STEP_TOLERANCE,
+    command_expression,
+    make_design,
     scenario_text,
 )
-from .scenario_tables import (
-    MAX_EXPANDED_TERMS,
-    MAX_SEED,
-    WHOLE_STEP_TOLERANCE,
-    actuator_from_table,
-    check_table,
-    command_expression,
-    normalised_document,
-    plant_from_table,
-    required,
-    simulation_settings,
-    table_of,
-    uncertainty_from_table,
-)
-from .schema import TABLES, check_keys, set_key, table_keys
-from .validation import as_positive_definite, as_text, as_vector, describe
+from .schema import TABLES
 
 _TABLES = TABLES  # the name tests and older code know; the schema owns the table
 
@@ -70,11 +55,21 @@ __all__ = [
     "scenario_text",
 ]
 
-MAX_NAME_LENGTH = 128
-"""Longest scenario ``name`` (a label for reports and tables), in characters."""
 
-MAX_TITLE_LENGTH = 300
-"""Longest scenario ``title`` (one line on the report's title page), in characters."""
+def check_experiments(document: Mapping[str, Any], design: Design) -> None:
+    """Validate the ``[experiments]`` table of ``document`` (if it has one) for ``design``.
+
+    Imported late and only for a scenario that has the table: the studies import scipy.
+    """
+    if "experiments" not in document:
+        return
+    from .experiments.config import parse_experiments
+
+    parse_experiments(
+        document["experiments"],
+        n_parameters=design.plant.n_parameters,
+        simulation=design.simulation,
+    )
 
 
 def design_from_document(document: Mapping[str, Any], *, origin: str | None = None) -> Design:
@@ -87,106 +82,7 @@ def design_from_document(document: Mapping[str, Any], *, origin: str | None = No
     origin : str, optional
         File name prefixed to every error message.
     """
-    try:
-        return _build(document)
-    except ScenarioError as exc:
-        if origin is None:
-            raise
-        raise type(exc)(f"{origin}: {exc}") from None
-    except RecursionError:
-        where = f"{origin}: " if origin else ""
-        raise ScenarioError(f"{where}the scenario is nested too deeply to validate") from None
-
-
-def _build(document: Mapping[str, Any]) -> Design:
-    if not isinstance(document, Mapping):
-        raise ScenarioError(f"scenario: expected a table of tables, got {describe(document)}")
-    doc = dict(document)
-    check_table("", doc)
-    name = as_text(doc.get("name", "scenario"), key="name", max_length=MAX_NAME_LENGTH)
-    title = as_text(
-        doc.get("title", ""), key="title", max_length=MAX_TITLE_LENGTH, allow_empty=True
-    )
-
-    plant, all_symbols, x0 = plant_from_table(doc)
-    states = list(plant.states)
-    n = plant.n_states
-    p = plant.n_parameters
-
-    command_t = table_of(doc, "command", required=True)
-    check_table("command", command_t)
-    r_expr = command_expression(
-        required("command", command_t, "r"), key="command.r", symbols=all_symbols
-    )
-
-    ref_t = table_of(doc, "reference_model", required=True)
-    check_table("reference_model", ref_t)
-    reference = ReferenceModel.create(
-        required("reference_model", ref_t, "A"),
-        required("reference_model", ref_t, "B"),
-        r_expr,
-        initial_state=ref_t.get("initial_state"),
-        n_states=n,
-    )
-    gains = ideal_gains(plant.A, plant.b, reference)
-
-    adapt_t = table_of(doc, "adaptation", required=True)
-    law_name = as_text(adapt_t.get("law", "gradient"), key="adaptation.law", max_length=64)
-    check_keys("adaptation", adapt_t, table_keys("adaptation", LAWS))
-    law_keys = {k: v for k, v in adapt_t.items() if k not in TABLES["adaptation"]}
-    law = law_from_options(law_name, law_keys)
-    notes: list[str] = []
-    gamma, note = as_positive_definite(
-        required("adaptation", adapt_t, "gamma"), key="adaptation.gamma", size=p
-    )
-    if note:
-        notes.append(note)
-    Q, note = as_positive_definite(
-        adapt_t.get("Q", np.eye(n).tolist()), key="adaptation.Q", size=n, allow_diagonal=False
-    )
-    if note:
-        notes.append(note)
-    theta0 = as_vector(
-        adapt_t.get("initial_estimate", [0.0] * p), key="adaptation.initial_estimate", length=p
-    )
-    law.pack(p)  # validates option lengths against p, naming the option (e.g. adaptation.lower)
-    check_initial = getattr(law, "check_initial", None)
-    if check_initial is not None:
-        check_initial(theta0)
-
-    uncertainty = uncertainty_from_table(
-        table_of(doc, "uncertainty", required=False), states=states, n=n, symbols=all_symbols
-    )
-    simulation = simulation_settings(
-        table_of(doc, "simulation", required=True), n=n, p=p, noise=uncertainty.noise is not None
-    )
-    actuator = actuator_from_table(table_of(doc, "actuator", required=False))
-    # The report's [experiments] table is checked here, at load time, so that a typo in it is
-    # an error for every command, not only when a report runs. Imported late and only for a
-    # scenario that has the table: the experiments build on scenarios, and import scipy.
-    if "experiments" in doc:
-        from .experiments.config import parse_experiments
-
-        parse_experiments(doc["experiments"], n_parameters=p, simulation=simulation)
-
-    normalised = normalised_document(doc, name=name, title=title, n=n, p=p)
-    return Design(
-        name=name,
-        title=title,
-        plant=plant,
-        reference=reference,
-        gains=gains,
-        law=law,
-        gamma=gamma,
-        Q=Q,
-        initial_state=x0,
-        initial_estimate=theta0,
-        simulation=simulation,
-        uncertainty=uncertainty,
-        actuator=actuator,
-        document=normalised,
-        notes=tuple(notes),
-    )
+    return _build.design_from_document(document, origin=origin, check=check_experiments)
 
 
 def load_scenario(source: str | Path | Mapping[str, Any] | None = None) -> Design:
@@ -208,87 +104,7 @@ def load_scenario(source: str | Path | Mapping[str, Any] | None = None) -> Desig
     ScenarioError
         Naming the file and key at fault.
     """
-    if isinstance(source, Mapping):
-        return design_from_document(source)
-    text, origin = scenario_text(source)
-    return design_from_document(parse_toml(text, origin), origin=origin)
-
-
-def _expr_text(value: Any) -> Any:
-    if isinstance(value, sympy.Basic):
-        return sympy.sstr(value, full_prec=True).replace("Abs(", "abs(")
-    return value
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return value
-
-
-def make_design(
-    *,
-    states: Sequence[str],
-    equations: Sequence[str | sympy.Expr],
-    parameters: Mapping[str, float],
-    reference_model: Any,
-    command: str | sympy.Expr | float,
-    gamma: Any,
-    dt: float,
-    t_final: float,
-    input: str = "u",
-    initial_state: Any = None,
-    reference_initial_state: Any = None,
-    Q: Any = None,
-    initial_estimate: Any = None,
-    law: str = "gradient",
-    law_options: Mapping[str, Any] | None = None,
-    method: str = "rk4",
-    sample_period: float | None = None,
-    record_every: int = 1,
-    name: str = "python-design",
-    title: str = "",
-) -> Design:
-    """Build a :class:`Design` in Python through the same validation as scenario files.
-
-    Equations and the command may be strings or sympy expressions; ``reference_model`` is a
-    ``control.StateSpace`` or a pair ``(Am, bm)`` of arrays.
-    """
-    if hasattr(reference_model, "A") and hasattr(reference_model, "B"):
-        Am = np.asarray(reference_model.A, dtype=float)
-        bm = np.asarray(reference_model.B, dtype=float).reshape(-1)
-    else:
-        Am, bm = (np.asarray(m, dtype=float) for m in reference_model)
-    document: dict[str, Any] = {
-        "name": name,
-        "title": title,
-        "plant": {
-            "states": list(states),
-            "input": input,
-            "parameters": {k: float(v) for k, v in parameters.items()},
-            "equations": [_expr_text(e) for e in equations],
-        },
-        "reference_model": {"A": Am.tolist(), "B": bm.reshape(-1).tolist()},
-        "command": {"r": _expr_text(command)},
-        "adaptation": {"law": law, "gamma": _plain(gamma), **dict(law_options or {})},
-        "simulation": {
-            "dt": dt,
-            "t_final": t_final,
-            "method": method,
-            "record_every": record_every,
-        },
-    }
-    if initial_state is not None:
-        document["plant"]["initial_state"] = _plain(initial_state)
-    if reference_initial_state is not None:
-        document["reference_model"]["initial_state"] = _plain(reference_initial_state)
-    if Q is not None:
-        document["adaptation"]["Q"] = _plain(Q)
-    if initial_estimate is not None:
-        document["adaptation"]["initial_estimate"] = _plain(initial_estimate)
-    if sample_period is not None:
-        document["simulation"]["sample_period"] = sample_period
-    return design_from_document(document)
+    return _build.load_scenario(source, check=check_experiments)
 
 
 def design_with(design: Design, changes: Mapping[str, Any]) -> Design:
@@ -306,7 +122,4 @@ def design_with(design: Design, changes: Mapping[str, Any]) -> Design:
     ScenarioError
         For a key that names no table or parameter (with a did-you-mean), or an invalid value.
     """
-    document = copy.deepcopy(design.document)
-    for dotted, value in changes.items():
-        set_key(document, dotted, _plain(_expr_text(value)), LAWS)
-    return design_from_document(document)
+    return _build.design_with(design, changes, check=check_experiments)

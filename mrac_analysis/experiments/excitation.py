@@ -22,7 +22,7 @@ from ..certificates.excitation import ExcitationCertificate, excitation_certific
 from ..design import TIME, Design
 from ..exceptions import ScenarioError
 from ..limits import check_excitation
-from ..scenario import design_with
+from ..scenario_build import design_with
 from ..scenario_tables import command_expression
 from ..validation import as_text, describe, quote
 from .config import validate_pe_window

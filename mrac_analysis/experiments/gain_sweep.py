@@ -17,7 +17,7 @@ import numpy as np
 from .._typing import Float2D
 from ..design import Design
 from ..exceptions import ScenarioError
-from ..scenario import design_with
+from ..scenario_build import design_with
 from ..validation import as_positive_definite, describe
 from .registry import Option, Page, Study, StudyContext
 from .runs import RUN_COLUMNS, run_design

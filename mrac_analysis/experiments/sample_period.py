@@ -27,7 +27,7 @@ import numpy as np
 from .._typing import Float2D
 from ..design import Design
 from ..exceptions import ScenarioError
-from ..scenario import design_from_document, design_with
+from ..scenario_build import design_from_document, design_with
 from ..simulation import Trajectory, simulate
 from ..validation import as_number, describe
 from .config import step_sizes

@@ -42,7 +42,7 @@ import numpy as np
 from ..design import Design
 from ..exceptions import ScenarioError
 from ..laws import LAWS, AdaptiveLaw
-from ..scenario import design_from_document, load_scenario
+from ..scenario_build import design_from_document, load_scenario
 from ..simulation.precompile import precompile
 from ..validation import as_text, describe
 from .registry import Option, Page, Study, StudyContext
@@ -359,6 +359,8 @@ class VariantsStudy(Study):
             document["experiments"]["variants"].pop(REPORT_KEY, None)
             return design_from_document(document, origin=f"{design.name} (variants)")
         try:
+            # Only this scenario's model and laws are used: its own [experiments] table, if it
+            # has one, plays no part in the user's report and is not checked.
             return load_scenario(name)
         except ScenarioError:
             if explicit or name != DEFAULT_VARIANTS_SCENARIO:
