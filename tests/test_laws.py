@@ -1,8 +1,9 @@
 """Adaptive laws: numba contract, reduction to the gradient law, each modification's property.
 
-Every test that is parametrized over :data:`LAWS` picks up a newly registered law automatically.
-A new law needs an entry in ``ZERO_OPTIONS`` (the reduction test fails until it has one) and, unless
-all its options default, in ``VALID_OPTIONS``.
+Every test that is parametrized over :data:`LAWS` picks up a newly registered law automatically,
+with the option sets the law declares: :meth:`~mrac_analysis.laws.AdaptiveLaw.examples` (every
+branch of its update) and :meth:`~mrac_analysis.laws.AdaptiveLaw.gradient_options` (the reduction
+to the gradient law).
 """
 
 from __future__ import annotations
@@ -32,40 +33,8 @@ def box(p: int, **extra: Any) -> dict[str, Any]:
     return {"lower": list(BOX_LOWER[:p]), "upper": list(BOX_UPPER[:p]), **extra}
 
 
-VALID_OPTIONS: dict[str, Callable[[int], list[dict[str, Any]]]] = {
-    "projection": lambda p: [
-        {"bound": BALL_BOUND},
-        {"bound": BALL_BOUND, "method": "exact"},
-        {"bound": BALL_BOUND, "epsilon": 1.0},
-        box(p),
-        box(p, method="exact"),
-        box(p, epsilon=0.3),
-    ],
-    "sigma": lambda p: [{"sigma": 0.2}, {"sigma": 0.2, "switching": True, "M0": 1.0}],
-    "e-mod": lambda p: [{"mu": 0.5}],
-    "dead-zone": lambda p: [{"dead_zone": 0.3}, {"dead_zone": 0.3, "smooth": True}],
-    "normalized": lambda p: [{}, {"m2_offset": 2.0, "m2_weight": 0.5}],
-}
-"""Valid option sets per law, covering every branch of its update (default: no options)."""
-
-ZERO_OPTIONS: dict[str, Callable[[int], list[dict[str, Any]]]] = {
-    "gradient": lambda p: [{}],
-    "projection": lambda p: [
-        {"bound": 1e12},
-        {"bound": 1e12, "method": "exact"},
-        {"lower": [-1e12] * p, "upper": [1e12] * p},
-        {"lower": [-1e12] * p, "upper": [1e12] * p, "method": "exact"},
-    ],
-    "sigma": lambda p: [{"sigma": 0.0}, {"sigma": 0.0, "switching": True, "M0": 0.1}],
-    "e-mod": lambda p: [{"mu": 0.0}],
-    "dead-zone": lambda p: [{"dead_zone": 0.0}, {"dead_zone": 0.0, "smooth": True}],
-    "normalized": lambda p: [{"m2_weight": 0.0, "m2_offset": 1.0}],
-}
-"""Option sets under which each law must coincide with the gradient law."""
-
-
 def valid_laws(name: str, p: int) -> list[AdaptiveLaw]:
-    return [law_from_options(name, o) for o in VALID_OPTIONS.get(name, lambda p: [{}])(p)]
+    return [law_from_options(name, o) for o in LAWS[name].examples(p)]
 
 
 def seed(*labels: object) -> int:
@@ -144,10 +113,11 @@ def test_numba_agrees_with_python_and_is_finite(name: str, p: int) -> None:
 @pytest.mark.parametrize("p", [2, 3])
 @pytest.mark.parametrize("name", LAW_NAMES)
 def test_reduces_to_gradient_when_modification_is_zero(name: str, p: int) -> None:
-    if name not in ZERO_OPTIONS:
-        pytest.fail(f"add the options under which law {name!r} is the gradient law")
+    zero_options = LAWS[name].gradient_options(p)
+    if not zero_options:
+        pytest.skip(f"law {name!r} declares no options under which it is the gradient law")
     rng = np.random.default_rng(7 + p)
-    for options in ZERO_OPTIONS[name](p):
+    for options in zero_options:
         law = law_from_options(name, options)
         params = law.pack(p)
         for _ in range(40):

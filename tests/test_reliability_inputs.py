@@ -32,6 +32,8 @@ import mrac_analysis as ma
 from mrac_analysis.cli import MAX_MESSAGE_LENGTH, main, one_line
 from mrac_analysis.exceptions import ScenarioError
 from mrac_analysis.experiments.config import validate_pe_window
+from mrac_analysis.laws import LAWS
+from mrac_analysis.laws.options import NONNEGATIVE, POSITIVE, UNIT_INTERVAL
 from mrac_analysis.scenario import MAX_NAME_LENGTH, MAX_TITLE_LENGTH, scenario_text
 from mrac_analysis.sweep import MAX_VALUE_DEPTH, parse_grid, parse_value, parse_vary, sweep
 from mrac_analysis.validation import as_text, printable, unprintable_character
@@ -789,25 +791,23 @@ NUMERIC_LEAVES = [
     and not isinstance(_at(EXPERIMENTS_DOC, p), bool)
 ]
 LAW_DOCS = {
-    "sigma": {"law": "sigma", "sigma": 0.1},
-    "e-mod": {"law": "e-mod", "mu": 0.5},
-    "dead-zone": {"law": "dead-zone", "dead_zone": 0.05},
-    "projection": {"law": "projection", "bound": 3.0},
+    spec.name: {"law": name, **next(o for o in cls.examples(2) if spec.name in o)}
+    for name, cls in LAWS.items()
+    for spec in cls.option_specs
+    if spec.rule in (NONNEGATIVE, POSITIVE, UNIT_INTERVAL)
 }
+"""Per numeric law option, a valid ``[adaptation]`` table of the law that has it."""
 
 
 @pytest.mark.parametrize("sign", [1, -1], ids=["positive", "negative"])
-@pytest.mark.parametrize(
-    "dotted", NUMERIC_LEAVES + [f"adaptation.{k}" for k in ("sigma", "mu", "dead_zone", "bound")]
-)
+@pytest.mark.parametrize("dotted", NUMERIC_LEAVES + [f"adaptation.{k}" for k in LAW_DOCS])
 def test_integers_past_the_digit_limit_are_refused_naming_the_key(dotted, sign):
     """repr() of a 5000-digit integer raises ValueError: a law option quoting it in its message
     was "internal error" (exit 1); Python documents may hold such integers, TOML text too."""
     document = copy.deepcopy(EXPERIMENTS_DOC)
     table, _, leaf = dotted.partition(".")
-    if table == "adaptation" and leaf in ("sigma", "mu", "dead_zone", "bound"):
-        law = next(name for name, opts in LAW_DOCS.items() if leaf in opts)
-        document["adaptation"] = {**document["adaptation"], **LAW_DOCS[law]}
+    if table == "adaptation" and leaf in LAW_DOCS:
+        document["adaptation"] = {**document["adaptation"], **LAW_DOCS[leaf]}
     message = assert_refused(with_key(document, dotted, sign * 10**5000))
     assert _key_prefix(dotted) in message, message
 

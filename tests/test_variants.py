@@ -1,10 +1,11 @@
 """The robust-variants comparison (issue 4): every registered law through the same closed-loop
 tests, the drift ordering of the shipped scenario, the comparison's inputs, and the command.
 
-Every law-parametrized test picks up a newly registered law automatically; a new law needs an
-entry in ``RUN_OPTIONS`` and ``ZERO_OPTIONS`` (the tests fail until it has them). All runs use
-the robust-variants model (its matched disturbance makes the laws differ), one compiled kernel
-per law.
+Every law-parametrized test picks up a newly registered law automatically, with the options the
+law declares: its comparison options (or the robust-variants scenario's) for the closed-loop runs
+and :meth:`~mrac_analysis.laws.AdaptiveLaw.gradient_options` for the reduction to the gradient
+law. All runs use the robust-variants model (its matched disturbance makes the laws differ), one
+compiled kernel per law.
 """
 
 from __future__ import annotations
@@ -22,37 +23,15 @@ from mrac_analysis.cli import main
 from mrac_analysis.exceptions import ScenarioError
 from mrac_analysis.experiments import METRIC_COLUMNS, variant_comparison
 from mrac_analysis.experiments.variants import (
-    DEFAULT_LAWS,
-    DEFAULT_OPTIONS,
     VARIANTS_COLUMNS,
     resolve_laws,
     variant_design,
     variants_table,
 )
-from mrac_analysis.laws import LAWS, law_from_options
+from mrac_analysis.laws import LAWS, default_laws, law_from_options
 from mrac_analysis.scenario import BUILTIN_SCENARIOS, design_with
 
 LAW_NAMES = list(LAWS)
-
-RUN_OPTIONS: dict[str, dict[str, Any]] = {
-    "gradient": {},
-    "projection": {"bound": 2.0},
-    "sigma": {"sigma": 0.05},
-    "e-mod": {"mu": 0.5},
-    "dead-zone": {"dead_zone": 0.4},
-    "normalized": {},
-}
-"""One active option set per law for the closed-loop tests."""
-
-ZERO_OPTIONS: dict[str, list[dict[str, Any]]] = {
-    "gradient": [{}],
-    "projection": [{"bound": 1e12}, {"lower": [-1e12] * 2, "upper": [1e12] * 2, "method": "exact"}],
-    "sigma": [{"sigma": 0.0}, {"sigma": 0.0, "switching": True, "M0": 0.1}],
-    "e-mod": [{"mu": 0.0}],
-    "dead-zone": [{"dead_zone": 0.0}, {"dead_zone": 0.0, "smooth": True}],
-    "normalized": [{"m2_offset": 1.0, "m2_weight": 0.0}],
-}
-"""Option sets under which each law is the gradient law (its modification switched off)."""
 
 BOUNDED = ("projection", "sigma", "e-mod", "dead-zone")
 """Laws whose guarantee bounds the estimate under a bounded disturbance (docs/laws.md)."""
@@ -77,8 +56,8 @@ def drift_table(robust: ma.Design) -> ma.experiments.RunTable:
 
 @pytest.fixture(scope="session")
 def short_table(robust_short: ma.Design) -> ma.experiments.RunTable:
-    laws = [(name, RUN_OPTIONS[name]) for name in LAW_NAMES if name in RUN_OPTIONS]
-    return variant_comparison(robust_short, laws)
+    """Every registered law, with the scenario's options or else its own comparison options."""
+    return variant_comparison(robust_short, LAW_NAMES)
 
 
 def row_of(table: ma.experiments.RunTable, law: str) -> dict[str, Any]:
@@ -91,8 +70,6 @@ def row_of(table: ma.experiments.RunTable, law: str) -> dict[str, Any]:
 
 @pytest.mark.parametrize("name", LAW_NAMES)
 def test_every_law_runs_finite_through_the_comparison(short_table, name: str) -> None:
-    if name not in RUN_OPTIONS:
-        pytest.fail(f"add an active option set for law {name!r} to RUN_OPTIONS")
     row = row_of(short_table, name)
     assert row["status"] == "ok"
     assert all(math.isfinite(row[c]) for c in METRIC_COLUMNS)
@@ -108,10 +85,11 @@ def test_reduces_to_gradient_when_its_modification_is_zero(
     """Whole trajectories, bit for bit: each law's update with the modification off performs the
     gradient law's floating-point operations (``tests/test_laws.py`` checks the functions to the
     last bit), and the closed loop around it is the same code, so any difference is a bug."""
-    if name not in ZERO_OPTIONS:
-        pytest.fail(f"add the options under which law {name!r} is the gradient law")
+    zero_options = LAWS[name].gradient_options(robust_short.plant.n_parameters)
+    if not zero_options:
+        pytest.skip(f"law {name!r} declares no options under which it is the gradient law")
     gradient = short_table.trajectories["gradient"]
-    for options in ZERO_OPTIONS[name]:
+    for options in zero_options:
         law = law_from_options(name, options)
         run = ma.simulate(variant_design(robust_short, law))
         np.testing.assert_array_equal(run.table(), gradient.table(), err_msg=law.describe())
@@ -140,7 +118,7 @@ def test_robust_variants_is_a_builtin_with_its_own_law_options(robust) -> None:
     assert "robust-variants" in BUILTIN_SCENARIOS
     assert not robust.uncertainty.is_ideal
     table = variants_table(robust)
-    assert table.laws == DEFAULT_LAWS
+    assert table.laws == default_laws()
     assert dict(table.options["projection"]) == {"bound": 2.0}
     assert [law.describe() for law in resolve_laws(robust)] == [
         "gradient",
@@ -226,14 +204,13 @@ def test_a_failed_run_is_a_row_not_an_error(lesson) -> None:
 
 
 def test_default_options_come_from_one_place(lesson) -> None:
-    laws = resolve_laws(lesson, list(DEFAULT_OPTIONS))
+    laws = resolve_laws(lesson, list(LAWS))
     described = {law.name: law.describe() for law in laws}
     # ||theta|| = 1.265 for the lesson: 2 x 1.265 rounded up to two significant digits.
     assert described["projection"] == "projection(bound=2.6)"
     assert described["sigma"] == "sigma(sigma=0.1)"
     assert described["e-mod"] == "e-mod(mu=0.5)"
     assert described["dead-zone"] == "dead-zone(dead_zone=0.05)"
-    assert set(DEFAULT_OPTIONS) == set(LAWS)
     for law in laws:
         law.pack(lesson.plant.n_parameters)
         if law.name == "projection":
@@ -248,7 +225,7 @@ def test_scenario_table_and_own_law_take_precedence(lesson) -> None:
     design = ma.load_scenario(document)
     laws = {law.name: law.describe() for law in resolve_laws(design, ["sigma", "e-mod"])}
     assert laws == {"sigma": "sigma(sigma=0.3)", "e-mod": "e-mod(mu=0.25)"}
-    assert [law.name for law in resolve_laws(design)] == list(DEFAULT_LAWS)
+    assert [law.name for law in resolve_laws(design)] == list(default_laws())
 
 
 def test_variant_design_drops_the_options_of_the_previous_law(lesson) -> None:

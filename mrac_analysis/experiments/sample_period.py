@@ -451,13 +451,9 @@ def _notes(
     kinks = []
     if design.actuator.limit is not None:
         kinks.append(f"the actuator limit ({design.actuator.mode})")
-    law = design.law
-    if law.name == "dead-zone" and not getattr(law, "smooth", False):
-        kinks.append("the hard dead zone")
-    if law.name == "projection":
-        kinks.append("the projection's post-step (active only on the boundary)")
-    if law.name == "sigma" and getattr(law, "switching", False):
-        kinks.append("the switching sigma leakage")
+    law_kink = design.law.kink()
+    if law_kink is not None:
+        kinks.append(law_kink)
     if kinks:
         notes.append(
             "The closed loop is not smooth everywhere (" + ", ".join(kinks) + "), which can "

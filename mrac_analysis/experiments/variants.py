@@ -11,13 +11,14 @@ Options of a law named without options are looked up, in this order, in
 
 1. the scenario's ``[experiments.variants]`` table (schema below);
 2. the scenario's own ``[adaptation]`` table, when it selects that law;
-3. :data:`DEFAULT_OPTIONS` (projection: a ball of radius :data:`PROJECTION_MARGIN` times the larger
-   of ``||theta||`` and ``||thetahat(0)||`` when no bound is given anywhere).
+3. the law's own comparison options,
+   :meth:`~mrac_analysis.laws.AdaptiveLaw.comparison_options` (projection: a ball of radius
+   :data:`PROJECTION_MARGIN` times the larger of ``||theta||`` and ``||thetahat(0)||``).
 
 The ``[experiments.variants]`` table, all keys optional::
 
     [experiments.variants]
-    laws = ["gradient", "projection", "sigma", "e-mod", "dead-zone"]  # the default comparison
+    laws = ["gradient", "projection", "sigma", "e-mod", "dead-zone"]  # default: default_laws()
     projection = { bound = 2.0 }            # one inline table per law: its [adaptation] options
     sigma = { sigma = 0.05 }
     e-mod = { mu = 0.5 }
@@ -32,16 +33,15 @@ table and is ignored here. Every key is validated when the scenario loads
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Mapping, Sequence
-from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from ..design import Design
 from ..exceptions import ScenarioError
-from ..laws import LAWS, AdaptiveLaw
+from ..laws import LAWS, AdaptiveLaw, default_laws
+from ..laws.projection import PROJECTION_MARGIN
 from ..scenario import design_from_document
 from ..simulation.precompile import precompile
 from ..validation import describe
@@ -50,8 +50,6 @@ from .runs import METRIC_COLUMNS, run_design
 from .table import RunTable
 
 __all__ = [
-    "DEFAULT_LAWS",
-    "DEFAULT_OPTIONS",
     "PROJECTION_MARGIN",
     "VARIANTS_COLUMNS",
     "LawSpec",
@@ -64,38 +62,6 @@ __all__ = [
 
 LawSpec = str | tuple[str, Mapping[str, Any]] | AdaptiveLaw
 """A law for :func:`variant_comparison`: a name, ``(name, options)`` or an :class:`AdaptiveLaw`."""
-
-DEFAULT_LAWS: tuple[str, ...] = ("gradient", "projection", "sigma", "e-mod", "dead-zone")
-"""The comparison of issue 4 when neither the caller nor the scenario lists laws."""
-
-DEFAULT_OPTIONS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
-    {
-        "gradient": MappingProxyType({}),
-        # The bound comes from the design: see PROJECTION_MARGIN.
-        "projection": MappingProxyType({}),
-        "sigma": MappingProxyType({"sigma": 0.1}),
-        "e-mod": MappingProxyType({"mu": 0.5}),
-        "dead-zone": MappingProxyType({"dead_zone": 0.05}),
-        "normalized": MappingProxyType({}),
-    }
-)
-"""Options of a law named without options, when the scenario gives none.
-
-``sigma = 0.1`` and ``mu = 0.5`` are the textbook starting values for a unit-scale plant (the
-leakage time constant ``1 / (sigma lambda(Gamma))`` is then about a second for the lesson's
-``Gamma = diag(8, 8)``); ``dead_zone = 0.05`` is a few percent of the lesson's command amplitude.
-For a scenario with a known residual, size ``dead_zone`` above ``2 ||P b|| sup|residual| /
-lambda_min(Q)`` in its ``[experiments.variants]`` table (see ``docs/laws.md``).
-"""
-
-PROJECTION_MARGIN = 2.0
-"""Default projection ball radius, as a multiple of ``max(||theta||, ||thetahat(0)||)``.
-
-Projection presumes a prior bound on the physical parameters; in a simulation study the true
-``theta`` stands in for that knowledge, with a factor-2 margin so the true value lies well inside
-the smooth operator's inner ball. The radius is rounded up to two significant digits so the run
-label stays readable (``projection(bound=2.6)`` for the lesson's ``||theta|| = 1.26``).
-"""
 
 VARIANTS_COLUMNS: tuple[str, ...] = (
     "experiment",
@@ -131,22 +97,7 @@ def _default_options(design: Design, name: str, table: VariantsTable) -> dict[st
         return dict(table.options[name])
     if design.law.name == name:
         return design.law.settings()
-    options = dict(DEFAULT_OPTIONS.get(name, {}))
-    if name == "projection" and not {"bound", "lower", "upper"} & set(options):
-        scale = max(
-            float(np.linalg.norm(design.plant.theta)),
-            float(np.linalg.norm(design.initial_estimate)),
-        )
-        options["bound"] = _round_up(PROJECTION_MARGIN * scale) if scale > 0 else 1.0
-    return options
-
-
-def _round_up(value: float, digits: int = 2) -> float:
-    """``value`` rounded up to ``digits`` significant digits (a readable label, never smaller)."""
-    k = digits - 1 - math.floor(math.log10(value))
-    if k >= 0:
-        return math.ceil(value * 10**k) / 10**k
-    return float(math.ceil(value / 10**-k) * 10**-k)
+    return LAWS[name].comparison_options(design)
 
 
 def resolve_laws(design: Design, laws: Sequence[LawSpec] | None = None) -> tuple[AdaptiveLaw, ...]:
@@ -156,9 +107,10 @@ def resolve_laws(design: Design, laws: Sequence[LawSpec] | None = None) -> tuple
     ----------
     design : Design
     laws : sequence, optional
-        Each a law name (options from the scenario or :data:`DEFAULT_OPTIONS`), a
+        Each a law name (options from the scenario or the law's comparison options), a
         ``(name, options)`` pair or an :class:`~mrac_analysis.laws.AdaptiveLaw`. Default: the
-        scenario's ``[experiments.variants] laws``, else :data:`DEFAULT_LAWS`.
+        scenario's ``[experiments.variants] laws``, else
+        :func:`~mrac_analysis.laws.default_laws`.
 
     Raises
     ------
@@ -170,7 +122,7 @@ def resolve_laws(design: Design, laws: Sequence[LawSpec] | None = None) -> tuple
     """
     table = variants_table(design)
     if laws is None:
-        laws = table.laws or DEFAULT_LAWS
+        laws = table.laws or default_laws()
     if isinstance(laws, (str, AdaptiveLaw)) or not isinstance(laws, Sequence):
         raise TypeError(
             f"laws: expected a list of law names, (name, options) pairs or AdaptiveLaw objects, "
@@ -234,7 +186,7 @@ def variant_comparison(
     laws : sequence, optional
         Law names, ``(name, options)`` pairs or :class:`~mrac_analysis.laws.AdaptiveLaw` objects
         (see :func:`resolve_laws`). Default: the scenario's ``[experiments.variants] laws``, else
-        :data:`DEFAULT_LAWS`.
+        :func:`~mrac_analysis.laws.default_laws`.
     keep_trajectories : bool, default True
         Keep each finished run's :class:`~mrac_analysis.simulation.Trajectory` in
         ``table.trajectories`` under its ``run`` label.

@@ -13,22 +13,41 @@ plain, numba-compatible functions written once and used by every simulation path
 
 The simulation kernel generator imports these two functions by module and name and compiles them
 with numba, so the law's equation exists in exactly one place.
+
+Everything else a law is, it declares on its class (see :class:`AdaptiveLaw`): its options as
+:class:`~mrac_analysis.laws.options.Option` specs, from which validation, :meth:`~AdaptiveLaw.pack`,
+:meth:`~AdaptiveLaw.settings` and the documentation derive; the options a comparison uses; the
+options under which it is the gradient law; what makes it non-smooth; its update in sympy for the
+report; its guarantee and reference.
 """
 
 from __future__ import annotations
 
-import math
-from abc import ABC
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
-from typing import Any, ClassVar
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from .._typing import Float1D
+from .._typing import ArrayLike, Float1D
 from ..exceptions import ScenarioError
-from ..validation import describe, printable, quote
+from ..validation import printable
+from .options import Option, require_nonnegative, require_positive, validation_order
 
-__all__ = ["AdaptiveLaw", "no_post_step", "require_nonnegative", "require_positive"]
+if TYPE_CHECKING:
+    import sympy
+
+    from ..design import Design
+
+__all__ = [
+    "AdaptiveLaw",
+    "exact",
+    "gradient_direction",
+    "no_post_step",
+    "require_nonnegative",
+    "require_positive",
+]
 
 
 def no_post_step(theta_hat: Float1D, params: Float1D) -> None:
@@ -36,54 +55,30 @@ def no_post_step(theta_hat: Float1D, params: Float1D) -> None:
     return None
 
 
-def _number(name: str, value: Any, law: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ScenarioError(
-            f"adaptation.{name}: law '{law}' expects a number, got {describe(value)}"
-        )
-    try:
-        out = float(value)
-    except OverflowError:
-        out = math.inf
-    if not math.isfinite(out):
-        raise ScenarioError(
-            f"adaptation.{name}: must be finite for law '{law}', got {quote(value)}"
-        )
-    return out
-
-
-def require_nonnegative(name: str, value: Any, law: str) -> float:
-    """Validate a finite number ``>= 0``; the error names ``adaptation.<name>``."""
-    out = _number(name, value, law)
-    if out < 0:
-        raise ScenarioError(f"adaptation.{name}: must be >= 0 for law '{law}', got {quote(value)}")
-    return out
-
-
-def require_positive(name: str, value: Any, law: str) -> float:
-    """Validate a finite number ``> 0``; the error names ``adaptation.<name>``."""
-    out = _number(name, value, law)
-    if out <= 0:
-        raise ScenarioError(f"adaptation.{name}: must be > 0 for law '{law}', got {quote(value)}")
-    return out
-
-
 class AdaptiveLaw(ABC):
     """Base class of adaptive laws.
 
-    Subclasses set the class attributes below, validate their options in ``__init__`` (keyword-only,
-    unknown options rejected by :meth:`from_options`), and implement :meth:`pack`.
+    A subclass sets the class attributes below and :meth:`rate`; the constructor (keyword-only)
+    validates the options from :attr:`option_specs`, :meth:`from_options` rejects keys that are
+    none of them. Register it with :func:`mrac_analysis.laws.register_law`.
 
     Attributes
     ----------
     name : str
         Registry key used in scenario files (``[adaptation] law = "..."``).
+    option_specs : tuple of Option
+        The ``[adaptation]`` options this law accepts beside the common ones, declared once.
     options : tuple of str
-        The ``[adaptation]`` keys this law accepts beside the common ones.
+        Their names, in declaration order (derived from :attr:`option_specs`).
     guarantee : str
         What the law guarantees, in one sentence, for documentation and reports.
     reference : str
         Where the law and its proof come from.
+    comparison : Mapping
+        The options the robust-variants comparison uses when the scenario gives none (see
+        :meth:`comparison_options`).
+    compared : bool
+        Whether the comparison runs the law when neither the caller nor the scenario lists laws.
     update : callable
         The numba-compatible update function (see module docstring).
     post_step : callable
@@ -91,11 +86,44 @@ class AdaptiveLaw(ABC):
     """
 
     name: ClassVar[str]
+    option_specs: ClassVar[tuple[Option, ...]] = ()
     options: ClassVar[tuple[str, ...]] = ()
     guarantee: ClassVar[str] = ""
     reference: ClassVar[str] = ""
+    comparison: ClassVar[Mapping[str, Any]] = MappingProxyType({})
+    compared: ClassVar[bool] = True
     update: ClassVar[Callable[..., None]]
     post_step: ClassVar[Callable[..., None]] = staticmethod(no_post_step)
+    _order: ClassVar[tuple[Option, ...]] = ()
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.options = tuple(spec.name for spec in cls.option_specs)
+        cls._order = validation_order(cls.option_specs)
+
+    def __init__(self, **options: Any) -> None:
+        unknown = sorted(set(options) - set(self.options))
+        if unknown:
+            if not self.options:
+                raise TypeError(f"law '{self.name}' takes no options, got {unknown}")
+            raise TypeError(
+                f"law '{self.name}' got unexpected options {unknown} "
+                f"(its options: {', '.join(self.options)})"
+            )
+        self.check_combination(options)
+        values: dict[str, Any] = {}
+        self._given: dict[str, Any] = {}
+        for spec in self._order:
+            values[spec.name] = spec.resolve(options, values, self.name)
+            if options.get(spec.name) is not None:
+                self._given[spec.name] = spec.setting(values[spec.name])
+        for key, value in values.items():
+            setattr(self, key, value)
+
+    @classmethod
+    def check_combination(cls, given: Mapping[str, Any]) -> None:
+        """Reject a combination of given options before any is validated (default: none)."""
+        return None
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any], *, key: str = "adaptation") -> AdaptiveLaw:
@@ -109,13 +137,63 @@ class AdaptiveLaw(ABC):
             )
         return cls(**dict(options))
 
+    @classmethod
+    def comparison_options(cls, design: Design) -> dict[str, Any]:
+        """Options of the law in a comparison on ``design`` when the scenario gives none."""
+        return dict(cls.comparison)
+
+    @classmethod
+    def examples(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        """Valid option sets that together reach every branch of the update (docs, tests)."""
+        return (dict(cls.comparison),)
+
+    @classmethod
+    def gradient_options(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        """Option sets under which the law performs the gradient law's floating-point operations
+        (its modification switched off); empty when there are none."""
+        return ()
+
     def pack(self, n_parameters: int) -> Float1D:
-        """The law's options as the float vector handed to :attr:`update` (empty by default)."""
-        return np.zeros(0, dtype=np.float64)
+        """The law's options as the float vector handed to :attr:`update`: every option in
+        declaration order (absent: 0, flags 0 or 1, a choice its index, a vector its entries)."""
+        values = [v for spec in self.option_specs for v in spec.packed(getattr(self, spec.name))]
+        return np.array(values, dtype=np.float64)
 
     def settings(self) -> dict[str, Any]:
-        """The law's options as given (for tables, reports and JSON)."""
-        return {}
+        """The law's options as given, validated (for tables, reports and JSON)."""
+        return dict(self._given)
+
+    def kink(self) -> str | None:
+        """What makes the closed loop non-smooth under this law (e.g. ``"the hard dead zone"``),
+        or None for a smooth update; an RK4 order study reads it."""
+        return None
+
+    def check_initial(self, theta0: ArrayLike) -> None:
+        """Raise :class:`ScenarioError` unless the law accepts the initial estimate (default:
+        any)."""
+        return None
+
+    @abstractmethod
+    def rate(
+        self,
+        *,
+        theta_hat: sympy.Matrix,
+        phi: sympy.Matrix,
+        sigma: sympy.Expr,
+        gamma: sympy.Matrix,
+        e: sympy.Matrix,
+    ) -> sympy.Matrix:
+        """``thetahat_dot`` as a sympy column, the equation :attr:`update` computes.
+
+        Parameters
+        ----------
+        theta_hat, phi, e : sympy.Matrix
+            Columns of the estimate, the regressor and the tracking error.
+        sigma : sympy.Expr
+            The adaptation signal ``e^T P b`` (a symbol or an expression).
+        gamma : sympy.Matrix
+            The adaptation gain.
+        """
 
     def describe(self) -> str:
         """``name(option=value, ...)`` for tables."""
@@ -132,3 +210,15 @@ class AdaptiveLaw(ABC):
 
     def __hash__(self) -> int:
         return hash((type(self).__name__, tuple(sorted(map(str, self.settings().items())))))
+
+
+def exact(value: float) -> sympy.Expr:
+    """An option value as an exact sympy number, for :meth:`AdaptiveLaw.rate`."""
+    from ..structure import exact_number
+
+    return exact_number(float(value))
+
+
+def gradient_direction(gamma: sympy.Matrix, phi: sympy.Matrix, sigma: sympy.Expr) -> sympy.Matrix:
+    """``Gamma phi sigma``, the lesson's gradient rate (section 5, boxed)."""
+    return (gamma * phi) * sigma

@@ -10,14 +10,15 @@ uses the continuous ramp ``mu = min(1, max(0, ||e|| / d - 1))``, zero up to ``d`
 from __future__ import annotations
 
 import math
-from typing import Any
-
-import numpy as np
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
 
 from .._typing import Float1D, Float2D
-from ..exceptions import ScenarioError
-from ..validation import describe
-from .base import AdaptiveLaw, require_nonnegative
+from .base import AdaptiveLaw, exact, gradient_direction
+from .options import FLAG, NONNEGATIVE, Option
+
+if TYPE_CHECKING:
+    import sympy
 
 __all__ = ["DeadZone", "deadzone_update"]
 
@@ -71,7 +72,15 @@ class DeadZone(AdaptiveLaw):
     """
 
     name = "dead-zone"
-    options = ("dead_zone", "smooth")
+    option_specs = (
+        Option(
+            "dead_zone",
+            "threshold d on ||e||_2 (0: the gradient law)",
+            rule=NONNEGATIVE,
+            required="a threshold",
+        ),
+        Option("smooth", "continuous ramp from 0 at d to 1 at 2 d", rule=FLAG, default=False),
+    )
     guarantee = (
         "All signals bounded under a bounded residual when dead_zone exceeds the error level it "
         "can sustain; e ultimately enters a ball of radius ~dead_zone (2 dead_zone for the "
@@ -81,26 +90,37 @@ class DeadZone(AdaptiveLaw):
         "Peterson & Narendra, IEEE TAC 27(6), 1982; Ioannou & Sun, Robust Adaptive Control "
         "(1996), §8.5; Lavretsky & Wise, Robust and Adaptive Control (2013), ch. 11."
     )
+    # A few percent of the lesson's command amplitude; size it above 2 ||P b|| sup|residual| /
+    # lambda_min(Q) for a scenario with a known residual (docs/laws.md).
+    comparison = MappingProxyType({"dead_zone": 0.05})
     update = staticmethod(deadzone_update)
 
-    def __init__(self, *, dead_zone: float | None = None, smooth: bool | None = None) -> None:
-        if dead_zone is None:
-            raise ScenarioError(
-                "adaptation.dead_zone: law 'dead-zone' requires a threshold dead_zone >= 0"
-            )
-        self.dead_zone = require_nonnegative("dead_zone", dead_zone, self.name)
-        self._given: dict[str, Any] = {"dead_zone": self.dead_zone}
-        if smooth is not None and not isinstance(smooth, bool):
-            raise ScenarioError(
-                f"adaptation.smooth: law 'dead-zone' expects true or false, got {describe(smooth)}"
-            )
-        self.smooth = bool(smooth)
-        if smooth is not None:
-            self._given["smooth"] = smooth
+    dead_zone: float
+    smooth: bool
 
-    def pack(self, n_parameters: int) -> Float1D:
-        """``[dead_zone, smooth (0 or 1)]``."""
-        return np.array([self.dead_zone, 1.0 if self.smooth else 0.0], dtype=np.float64)
+    @classmethod
+    def examples(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        return ({"dead_zone": 0.3}, {"dead_zone": 0.3, "smooth": True})
 
-    def settings(self) -> dict[str, Any]:
-        return dict(self._given)
+    @classmethod
+    def gradient_options(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        return ({"dead_zone": 0.0}, {"dead_zone": 0.0, "smooth": True})
+
+    def kink(self) -> str | None:
+        return None if self.smooth else "the hard dead zone"
+
+    def rate(
+        self,
+        *,
+        theta_hat: sympy.Matrix,
+        phi: sympy.Matrix,
+        sigma: sympy.Expr,
+        gamma: sympy.Matrix,
+        e: sympy.Matrix,
+    ) -> sympy.Matrix:
+        import sympy
+
+        norm = sympy.sqrt(sum((v**2 for v in e), sympy.S.Zero))
+        # The switch (or ramp) of width d, named rather than spelled out.
+        scale = sympy.Function(f"mu_{{{exact(self.dead_zone)}}}")(norm)
+        return gradient_direction(gamma, phi, sigma) * scale

@@ -7,13 +7,15 @@ alive. Reference: Narendra & Annaswamy, IEEE TAC 32(2), 1987.
 
 from __future__ import annotations
 
-from typing import Any
-
-import numpy as np
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
 
 from .._typing import Float1D, Float2D
-from ..exceptions import ScenarioError
-from .base import AdaptiveLaw, require_nonnegative
+from .base import AdaptiveLaw, exact, gradient_direction
+from .options import NONNEGATIVE, Option
+
+if TYPE_CHECKING:
+    import sympy
 
 __all__ = ["EModification", "emod_update"]
 
@@ -49,23 +51,36 @@ class EModification(AdaptiveLaw):
     """
 
     name = "e-mod"
-    options = ("mu",)
+    option_specs = (
+        Option(
+            "mu", "leakage gain (0: the gradient law)", rule=NONNEGATIVE, required="a leakage gain"
+        ),
+    )
     guarantee = (
         "Uniform ultimate boundedness of e and thetatilde under bounded disturbances, without "
         "persistent excitation, with a residual set that grows with mu ||theta||^2 and the "
         "disturbance bound; the leakage vanishes with e^T P b, but e -> 0 is no longer guaranteed."
     )
     reference = "Narendra & Annaswamy, IEEE Trans. Automatic Control 32(2):134-145 (1987)."
+    comparison = MappingProxyType({"mu": 0.5})
     update = staticmethod(emod_update)
 
-    def __init__(self, *, mu: float | None = None) -> None:
-        if mu is None:
-            raise ScenarioError("adaptation.mu: law 'e-mod' requires a leakage gain mu >= 0")
-        self.mu = require_nonnegative("mu", mu, self.name)
+    mu: float
 
-    def pack(self, n_parameters: int) -> Float1D:
-        """``[mu]``."""
-        return np.array([self.mu], dtype=np.float64)
+    @classmethod
+    def gradient_options(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        return ({"mu": 0.0},)
 
-    def settings(self) -> dict[str, Any]:
-        return {"mu": self.mu}
+    def rate(
+        self,
+        *,
+        theta_hat: sympy.Matrix,
+        phi: sympy.Matrix,
+        sigma: sympy.Expr,
+        gamma: sympy.Matrix,
+        e: sympy.Matrix,
+    ) -> sympy.Matrix:
+        import sympy
+
+        leak = exact(self.mu) * sympy.Abs(sigma)
+        return gradient_direction(gamma, phi, sigma) - leak * (gamma * theta_hat)

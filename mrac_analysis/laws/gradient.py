@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .._typing import Float1D, Float2D
-from .base import AdaptiveLaw
+from .base import AdaptiveLaw, gradient_direction
+
+if TYPE_CHECKING:
+    import sympy
 
 __all__ = ["Gradient", "gradient_update"]
 
@@ -36,7 +39,6 @@ class Gradient(AdaptiveLaw):
     """
 
     name = "gradient"
-    options = ()
     guarantee = (
         "Vdot = -e^T Q e <= 0: e and thetatilde bounded, e -> 0 (Barbalat); "
         "thetatilde -> 0 only under persistent excitation."
@@ -44,6 +46,17 @@ class Gradient(AdaptiveLaw):
     reference = "Lesson 18.2, section 5; Narendra & Valavani (1978)."
     update = staticmethod(gradient_update)
 
-    def __init__(self, **options: Any) -> None:
-        if options:
-            raise TypeError(f"law 'gradient' takes no options, got {sorted(options)}")
+    @classmethod
+    def gradient_options(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        return ({},)
+
+    def rate(
+        self,
+        *,
+        theta_hat: sympy.Matrix,
+        phi: sympy.Matrix,
+        sigma: sympy.Expr,
+        gamma: sympy.Matrix,
+        e: sympy.Matrix,
+    ) -> sympy.Matrix:
+        return gradient_direction(gamma, phi, sigma)

@@ -7,12 +7,14 @@ discrete integration, instability). Reference: Ioannou & Sun (1996), ch. 4.
 
 from __future__ import annotations
 
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from .._typing import Float1D, Float2D
-from .base import AdaptiveLaw, require_nonnegative, require_positive
+from .base import AdaptiveLaw, exact, gradient_direction
+from .options import NONNEGATIVE, POSITIVE, Option
+
+if TYPE_CHECKING:
+    import sympy
 
 __all__ = ["Normalized", "normalized_update"]
 
@@ -59,7 +61,15 @@ class Normalized(AdaptiveLaw):
     """
 
     name = "normalized"
-    options = ("m2_offset", "m2_weight")
+    option_specs = (
+        Option("m2_offset", "c0 in m^2 = c0 + c1 phi^T phi", rule=POSITIVE, default=1.0),
+        Option(
+            "m2_weight",
+            "c1 in m^2 = c0 + c1 phi^T phi (0: the gradient law with gain Gamma / c0)",
+            rule=NONNEGATIVE,
+            default=1.0,
+        ),
+    )
     guarantee = (
         "Bounded adaptation rate, ||thetahat_dot|| <= ||Gamma|| |e^T P b| ||phi|| / m^2; with "
         "m2_weight = 0 it is the gradient law with gain Gamma/m2_offset and keeps Vdot = "
@@ -67,22 +77,29 @@ class Normalized(AdaptiveLaw):
         "Lyapunov guarantee of boundedness or e -> 0 is claimed."
     )
     reference = "Ioannou & Sun, Robust Adaptive Control (1996), ch. 4 (normalized adaptive laws)."
+    # No Lyapunov guarantee in direct MRAC (see Notes): not part of the default comparison.
+    compared = False
     update = staticmethod(normalized_update)
 
-    def __init__(self, *, m2_offset: float | None = None, m2_weight: float | None = None) -> None:
-        self._given: dict[str, Any] = {}
-        self.m2_offset = 1.0
-        self.m2_weight = 1.0
-        if m2_offset is not None:
-            self.m2_offset = require_positive("m2_offset", m2_offset, self.name)
-            self._given["m2_offset"] = self.m2_offset
-        if m2_weight is not None:
-            self.m2_weight = require_nonnegative("m2_weight", m2_weight, self.name)
-            self._given["m2_weight"] = self.m2_weight
+    m2_offset: float
+    m2_weight: float
 
-    def pack(self, n_parameters: int) -> Float1D:
-        """``[m2_offset, m2_weight]``."""
-        return np.array([self.m2_offset, self.m2_weight], dtype=np.float64)
+    @classmethod
+    def examples(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        return ({}, {"m2_offset": 2.0, "m2_weight": 0.5})
 
-    def settings(self) -> dict[str, Any]:
-        return dict(self._given)
+    @classmethod
+    def gradient_options(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        return ({"m2_offset": 1.0, "m2_weight": 0.0},)
+
+    def rate(
+        self,
+        *,
+        theta_hat: sympy.Matrix,
+        phi: sympy.Matrix,
+        sigma: sympy.Expr,
+        gamma: sympy.Matrix,
+        e: sympy.Matrix,
+    ) -> sympy.Matrix:
+        m2 = exact(self.m2_offset) + exact(self.m2_weight) * (phi.T * phi)[0, 0]
+        return gradient_direction(gamma, phi, sigma) / m2

@@ -23,17 +23,22 @@ discrete. References: Lavretsky & Wise (2013), ch. 11; Ioannou & Sun (1996), §4
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._typing import ArrayLike, Float1D, Float2D
 from ..exceptions import ScenarioError
-from ..validation import describe
-from .base import AdaptiveLaw, require_positive
+from .base import AdaptiveLaw, gradient_direction
+from .options import CHOICE, POSITIVE, UNIT_INTERVAL, VECTOR, Option
 
-__all__ = ["Projection", "projection_post_step", "projection_update"]
+if TYPE_CHECKING:
+    import sympy
+
+    from ..design import Design
+
+__all__ = ["PROJECTION_MARGIN", "Projection", "projection_post_step", "projection_update"]
 
 _BALL = 0.0
 _BOX = 1.0
@@ -132,28 +137,36 @@ def projection_post_step(theta_hat: Float1D, params: Float1D) -> None:
             theta_hat[i] = upper
 
 
-def _finite_vector(name: str, value: Any) -> tuple[float, ...]:
-    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+PROJECTION_MARGIN = 2.0
+"""Comparison ball radius, as a multiple of ``max(||theta||, ||thetahat(0)||)``.
+
+Projection presumes a prior bound on the physical parameters; in a simulation study the true
+``theta`` stands in for that knowledge, with a factor-2 margin so the true value lies well inside
+the smooth operator's inner ball. The radius is rounded up to two significant digits so the run
+label stays readable (``projection(bound=2.6)`` for the lesson's ``||theta|| = 1.26``).
+"""
+
+
+def _round_up(value: float, digits: int = 2) -> float:
+    """``value`` rounded up to ``digits`` significant digits (a readable label, never smaller)."""
+    k = digits - 1 - math.floor(math.log10(value))
+    if k >= 0:
+        return math.ceil(value * 10**k) / 10**k
+    return float(math.ceil(value / 10**-k) * 10**-k)
+
+
+def _box_is_consistent(values: Mapping[str, Any], law: str) -> None:
+    """``upper`` has as many entries as ``lower``, each larger."""
+    low, up = values["lower"], values["upper"]
+    if len(low) != len(up):
         raise ScenarioError(
-            f"adaptation.{name}: law 'projection' expects a list of numbers, got {describe(value)}"
+            f"adaptation.upper: has {len(up)} entries but adaptation.lower has {len(low)}"
         )
-    items = list(value)
-    if not items:
-        raise ScenarioError(f"adaptation.{name}: law 'projection' expects a non-empty list")
-    out = []
-    for k, item in enumerate(items):
-        if isinstance(item, (bool, np.bool_)) or not isinstance(
-            item, (int, float, np.integer, np.floating)
-        ):
+    for k, (lo, hi) in enumerate(zip(low, up, strict=True)):
+        if not lo < hi:
             raise ScenarioError(
-                f"adaptation.{name}[{k}]: law 'projection' expects a number, got {describe(item)}"
+                f"adaptation.upper[{k}]: must exceed adaptation.lower[{k}] = {lo!r}, got {hi!r}"
             )
-        if not math.isfinite(float(item)):
-            raise ScenarioError(
-                f"adaptation.{name}[{k}]: must be finite for law 'projection', got {item!r}"
-            )
-        out.append(float(item))
-    return tuple(out)
 
 
 class Projection(AdaptiveLaw):
@@ -179,7 +192,32 @@ class Projection(AdaptiveLaw):
     """
 
     name = "projection"
-    options = ("bound", "lower", "upper", "epsilon", "method")
+    option_specs = (
+        Option("bound", "radius of the ball ||thetahat||_2 <= bound (or a box)", POSITIVE),
+        Option("lower", "lower corner of the box lower <= thetahat <= upper", VECTOR),
+        Option(
+            "upper",
+            "upper corner of the box (one entry per parameter)",
+            VECTOR,
+            check=_box_is_consistent,
+        ),
+        Option(
+            "epsilon",
+            "width of the smooth boundary layer",
+            UNIT_INTERVAL,
+            default=0.1,
+            when=("method", "smooth"),
+            unused="only method 'smooth' has a boundary layer, got epsilon={value!r} with "
+            "method {other!r}",
+        ),
+        Option(
+            "method",
+            "Lavretsky-Wise operator, or the gradient plus exact projection",
+            CHOICE,
+            default="smooth",
+            choices=tuple(_METHODS),
+        ),
+    )
     guarantee = (
         "thetahat never leaves the set (||thetahat||_2 <= bound or the box), enforced exactly "
         "after every step; if theta lies in the set (for 'smooth' the inner set, shrunk by "
@@ -194,76 +232,88 @@ class Projection(AdaptiveLaw):
     update = staticmethod(projection_update)
     post_step = staticmethod(projection_post_step)
 
-    def __init__(
-        self,
-        *,
-        bound: float | None = None,
-        lower: Sequence[float] | None = None,
-        upper: Sequence[float] | None = None,
-        epsilon: float | None = None,
-        method: str | None = None,
-    ) -> None:
-        self._given: dict[str, Any] = {}
-        if bound is not None and (lower is not None or upper is not None):
+    bound: float | None
+    lower: tuple[float, ...] | None
+    upper: tuple[float, ...] | None
+    epsilon: float
+    method: str
+
+    @classmethod
+    def check_combination(cls, given: Mapping[str, Any]) -> None:
+        """A ball (``bound``) or a box (``lower`` and ``upper``), exactly one of them."""
+        has = {key: given.get(key) is not None for key in ("bound", "lower", "upper")}
+        if has["bound"] and (has["lower"] or has["upper"]):
             raise ScenarioError(
                 "adaptation.bound: law 'projection' takes either bound (a ball) or lower and "
                 "upper (a box), got both"
             )
-        self.bound: float | None = None
-        self.lower: tuple[float, ...] | None = None
-        self.upper: tuple[float, ...] | None = None
-        if bound is not None:
-            self.bound = require_positive("bound", bound, self.name)
-            self._given["bound"] = self.bound
-        elif lower is None and upper is None:
+        if has["bound"]:
+            return
+        if not has["lower"] and not has["upper"]:
             raise ScenarioError(
                 "adaptation.bound: law 'projection' needs bound (a ball) or lower and upper "
                 "(a box), got neither"
             )
-        else:
-            self._set_box(lower, upper)
-        if method is None:
-            self.method = "smooth"
-        elif isinstance(method, str) and method in _METHODS:
-            self.method = method
-            self._given["method"] = method
-        else:
-            raise ScenarioError(
-                f"adaptation.method: law 'projection' expects 'smooth' or 'exact', got {method!r}"
-            )
-        self.epsilon = 0.1
-        if epsilon is not None:
-            if self.method != "smooth":
-                raise ScenarioError(
-                    "adaptation.epsilon: only method 'smooth' has a boundary layer, "
-                    f"got epsilon={epsilon!r} with method {self.method!r}"
-                )
-            self.epsilon = require_positive("epsilon", epsilon, self.name)
-            if self.epsilon > 1.0:
-                raise ScenarioError(
-                    f"adaptation.epsilon: must be in (0, 1] for law 'projection', got {epsilon!r}"
-                )
-            self._given["epsilon"] = self.epsilon
-
-    def _set_box(self, lower: Any, upper: Any) -> None:
-        for key, value in (("lower", lower), ("upper", upper)):
-            if value is None:
+        for key in ("lower", "upper"):
+            if not has[key]:
                 raise ScenarioError(
                     f"adaptation.{key}: law 'projection' needs both lower and upper for a box"
                 )
-        low = _finite_vector("lower", lower)
-        up = _finite_vector("upper", upper)
-        if len(low) != len(up):
-            raise ScenarioError(
-                f"adaptation.upper: has {len(up)} entries but adaptation.lower has {len(low)}"
-            )
-        for k, (lo, hi) in enumerate(zip(low, up, strict=True)):
-            if not lo < hi:
-                raise ScenarioError(
-                    f"adaptation.upper[{k}]: must exceed adaptation.lower[{k}] = {lo!r}, got {hi!r}"
-                )
-        self.lower, self.upper = low, up
-        self._given["lower"], self._given["upper"] = list(low), list(up)
+
+    @classmethod
+    def comparison_options(cls, design: Design) -> dict[str, Any]:
+        """A ball of radius :data:`PROJECTION_MARGIN` times ``max(||theta||, ||thetahat(0)||)``
+        (radius 1 when both are zero)."""
+        scale = max(
+            float(np.linalg.norm(design.plant.theta)),
+            float(np.linalg.norm(design.initial_estimate)),
+        )
+        return {"bound": _round_up(PROJECTION_MARGIN * scale) if scale > 0 else 1.0}
+
+    @classmethod
+    def examples(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        box = {"lower": [-1.0, 0.5, -3.0][:n_parameters], "upper": [2.0, 1.5, -1.0][:n_parameters]}
+        if n_parameters > 3:
+            box = {"lower": [-1.0] * n_parameters, "upper": [2.0] * n_parameters}
+        return (
+            {"bound": 2.0},
+            {"bound": 2.0, "method": "exact"},
+            {"bound": 2.0, "epsilon": 1.0},
+            box,
+            {**box, "method": "exact"},
+            {**box, "epsilon": 0.3},
+        )
+
+    @classmethod
+    def gradient_options(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        """Sets far larger than any estimate, where the operator and the post-step are idle."""
+        box = {"lower": [-1e12] * n_parameters, "upper": [1e12] * n_parameters}
+        return (
+            {"bound": 1e12},
+            {"bound": 1e12, "method": "exact"},
+            box,
+            {**box, "method": "exact"},
+        )
+
+    def kink(self) -> str | None:
+        return "the projection's post-step (active only on the boundary)"
+
+    def rate(
+        self,
+        *,
+        theta_hat: sympy.Matrix,
+        phi: sympy.Matrix,
+        sigma: sympy.Expr,
+        gamma: sympy.Matrix,
+        e: sympy.Matrix,
+    ) -> sympy.Matrix:
+        import sympy
+
+        # The operator is named, not spelled out: component i of Proj(thetahat, Gamma phi sigma).
+        direction = list(gradient_direction(gamma, phi, sigma))
+        return sympy.Matrix(
+            [sympy.Function(f"Proj_{i + 1}")(*direction) for i in range(len(direction))]
+        )
 
     def pack(self, n_parameters: int) -> Float1D:
         """``[kind, method, epsilon, bound]``, then ``lower`` and ``upper`` for a box.
@@ -315,6 +365,3 @@ class Projection(AdaptiveLaw):
                 f"adaptation.initial_estimate: entry {k} = {theta[k]!r} lies outside the "
                 f"projection box [{self.lower[k]!r}, {self.upper[k]!r}]"
             )
-
-    def settings(self) -> dict[str, Any]:
-        return dict(self._given)

@@ -10,14 +10,15 @@ result when ``||theta|| <= M0``. References: Ioannou & Kokotovic (1983); Ioannou
 from __future__ import annotations
 
 import math
-from typing import Any
-
-import numpy as np
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
 
 from .._typing import Float1D, Float2D
-from ..exceptions import ScenarioError
-from ..validation import describe
-from .base import AdaptiveLaw, require_nonnegative, require_positive
+from .base import AdaptiveLaw, exact, gradient_direction
+from .options import FLAG, NONNEGATIVE, POSITIVE, Option
+
+if TYPE_CHECKING:
+    import sympy
 
 __all__ = ["SigmaModification", "sigma_update"]
 
@@ -71,7 +72,24 @@ class SigmaModification(AdaptiveLaw):
     """
 
     name = "sigma"
-    options = ("sigma", "switching", "M0")
+    option_specs = (
+        Option(
+            "sigma",
+            "leakage coefficient s (0: the gradient law)",
+            rule=NONNEGATIVE,
+            required="a leakage",
+        ),
+        Option("switching", "switching-sigma leakage", rule=FLAG, default=False),
+        Option(
+            "M0",
+            "estimate norm below which the switching leakage is off (choose M0 >= ||theta||)",
+            rule=POSITIVE,
+            when=("switching", True),
+            missing="switching sigma-modification requires M0 > 0 (the estimate norm below "
+            "which leakage is off)",
+            unused="only used with switching = true, got M0={value!r} with switching = {other}",
+        ),
+    )
     guarantee = (
         "Uniform ultimate boundedness of e and thetatilde, with a residual set proportional to "
         "sigma ||theta||^2 plus the disturbance bound; asymptotic tracking is lost even without "
@@ -79,43 +97,38 @@ class SigmaModification(AdaptiveLaw):
         "case when ||theta|| <= M0)."
     )
     reference = "Ioannou & Kokotovic (1983); Ioannou & Sun, Robust Adaptive Control (1996), §8.5."
+    comparison = MappingProxyType({"sigma": 0.1})
     update = staticmethod(sigma_update)
 
-    def __init__(
-        self, *, sigma: float | None = None, switching: bool | None = None, M0: float | None = None
-    ) -> None:
-        if sigma is None:
-            raise ScenarioError("adaptation.sigma: law 'sigma' requires a leakage sigma >= 0")
-        self.sigma = require_nonnegative("sigma", sigma, self.name)
-        self._given: dict[str, Any] = {"sigma": self.sigma}
-        if switching is not None and not isinstance(switching, bool):
-            raise ScenarioError(
-                f"adaptation.switching: law 'sigma' expects true or false, got "
-                f"{describe(switching)}"
-            )
-        self.switching = bool(switching)
-        if switching is not None:
-            self._given["switching"] = switching
-        self.M0: float | None = None
+    sigma: float
+    switching: bool
+    M0: float | None
+
+    @classmethod
+    def examples(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        return ({"sigma": 0.2}, {"sigma": 0.2, "switching": True, "M0": 1.0})
+
+    @classmethod
+    def gradient_options(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        return ({"sigma": 0.0}, {"sigma": 0.0, "switching": True, "M0": 0.1})
+
+    def kink(self) -> str | None:
+        return "the switching sigma leakage" if self.switching else None
+
+    def rate(
+        self,
+        *,
+        theta_hat: sympy.Matrix,
+        phi: sympy.Matrix,
+        sigma: sympy.Expr,
+        gamma: sympy.Matrix,
+        e: sympy.Matrix,
+    ) -> sympy.Matrix:
+        import sympy
+
+        leak: sympy.Expr = exact(self.sigma)
         if self.switching:
-            if M0 is None:
-                raise ScenarioError(
-                    "adaptation.M0: switching sigma-modification requires M0 > 0 "
-                    "(the estimate norm below which leakage is off)"
-                )
-            self.M0 = require_positive("M0", M0, self.name)
-            self._given["M0"] = self.M0
-        elif M0 is not None:
-            raise ScenarioError(
-                f"adaptation.M0: only used with switching = true, got M0={M0!r} "
-                f"with switching = {self.switching}"
-            )
-
-    def pack(self, n_parameters: int) -> Float1D:
-        """``[sigma, switching (0 or 1), M0 (0 without switching)]``."""
-        return np.array(
-            [self.sigma, 1.0 if self.switching else 0.0, self.M0 or 0.0], dtype=np.float64
-        )
-
-    def settings(self) -> dict[str, Any]:
-        return dict(self._given)
+            # The ramp from 0 at ||thetahat|| = M0 to s at 2 M0, named rather than spelled out.
+            norm = sympy.sqrt(sum((v**2 for v in theta_hat), sympy.S.Zero))
+            leak = leak * sympy.Function("w_{M0}")(norm)
+        return gradient_direction(gamma, phi, sigma) - leak * (gamma * theta_hat)
