@@ -23,7 +23,7 @@ from .laws import AdaptiveLaw
 from .limits import Limits, recorded_samples
 from .reference import IdealGains, ReferenceModel
 from .stepsize import check_reference_step
-from .structure import MatchedPlant, exact_number
+from .structure import MatchedPlant
 from .validation import as_matrix, as_number, as_positive_definite, as_vector
 
 if TYPE_CHECKING:
@@ -292,19 +292,17 @@ class Design:
 
     def control_law_terms(self) -> tuple[sympy.Expr, ...]:
         """The terms of ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` in the lesson's order
-        (section 3), zero terms left out; ``thetahat_i`` are symbols ``<theta_i>_hat``."""
-        plant = self.plant
-        r = sympy.Symbol("r")
-        hats = [sympy.Symbol(f"{th.name}_hat") for th in plant.parameters]
-        kx = [exact_number(float(k)) for k in self.gains.kx]
-        terms = [k * x for k, x in zip(kx, plant.states, strict=True)]
-        terms += [exact_number(float(self.gains.kr)) * r, -plant.h]
-        terms += [-h * phi for h, phi in zip(hats, plant.regressor, strict=True)]
-        return tuple(term for term in terms if term != 0)
+        (section 3), zero terms left out; ``thetahat_i`` are symbols ``<theta_i>_hat``
+        (:func:`mrac_analysis.equations.control_law_terms`)."""
+        from .equations import control_law_terms
+
+        return control_law_terms(self)
 
     def control_law(self) -> sympy.Expr:
         """``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` with ``thetahat_i`` symbols."""
-        return sympy.Add(*self.control_law_terms())
+        from .equations import control_law
+
+        return control_law(self)
 
     def summary(self) -> str:
         """Readable description of the design."""

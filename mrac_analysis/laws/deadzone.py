@@ -121,6 +121,6 @@ class DeadZone(AdaptiveLaw):
         import sympy
 
         norm = sympy.sqrt(sum((v**2 for v in e), sympy.S.Zero))
-        # The switch (or ramp) of width d, named rather than spelled out.
-        scale = sympy.Function(f"mu_{{{exact(self.dead_zone)}}}")(norm)
+        # The switch (or the ramp) mu(||e||, d), named rather than spelled out.
+        scale = sympy.Function("mu")(norm, exact(self.dead_zone))
         return gradient_direction(gamma, phi, sigma) * scale

@@ -128,7 +128,7 @@ class SigmaModification(AdaptiveLaw):
 
         leak: sympy.Expr = exact(self.sigma)
         if self.switching:
-            # The ramp from 0 at ||thetahat|| = M0 to s at 2 M0, named rather than spelled out.
+            # The ramp w(||thetahat||, M0) from 0 at M0 to 1 at 2 M0, named, not spelled out.
             norm = sympy.sqrt(sum((v**2 for v in theta_hat), sympy.S.Zero))
-            leak = leak * sympy.Function("w_{M0}")(norm)
+            leak = leak * sympy.Function("w")(norm, exact(self.M0 or 0.0))
         return gradient_direction(gamma, phi, sigma) - leak * (gamma * theta_hat)

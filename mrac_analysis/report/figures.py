@@ -19,6 +19,7 @@ import sympy
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from ..equations import adaptive_law
 from ..experiments.gain_sweep import gamma_label
 from ..experiments.table import RunTable
 from ..expressions import to_mathtext
@@ -328,17 +329,9 @@ def _model_equations(design: Design, certificates: CertificateSet) -> list[tuple
     sigma_sym = sympy.Symbol("sigma_e")
     sigma_text = to_mathtext(sigma_expr).replace(r"\frac", r"\dfrac")
     lines.append(("adaptation signal", rf"$\sigma_e = e^T P b = {sigma_text}$"))
-    gamma = design.gamma
-    for i, th in enumerate(plant.parameters):
-        update = (
-            sum(
-                (_rational(gamma[i, j]) * plant.regressor[j] for j in range(plant.n_parameters)),
-                sympy.S.Zero,
-            )
-            * sigma_sym
-        )
+    for th, update in zip(plant.parameters, adaptive_law(design, sigma_sym), strict=True):
         hat = hats[sympy.Symbol(f"{th.name}_hat")]
-        rate = to_mathtext(update, {sigma_sym: r"\sigma_e"})
+        rate = to_mathtext(update, {sigma_sym: r"\sigma_e", **hats})
         lines.append(("adaptive law", rf"${_dotted(hat)} = {rate}$"))
     return lines
 
@@ -378,7 +371,7 @@ def title_page(
         fig.text(
             0.19,
             y,
-            _wrap(f"{law.describe()} modifies the gradient rate above: {law.guarantee}", 90),
+            _wrap(f"{law.describe()}, the rate above: {law.guarantee}", 90),
             fontsize=FONT,
             va="center",
         )
