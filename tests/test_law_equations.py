@@ -154,3 +154,14 @@ def test_title_page_prints_the_laws_own_rate(lesson: ma.Design) -> None:
         r" - \frac{4 \hat{\theta}_{1}}{5}$",
         r"$\dot{\hat{\theta}}_{2} = 8 \sigma_e x_{1} x_{2} - \frac{4 \hat{\theta}_{2}}{5}$",
     ]
+
+
+@pytest.mark.parametrize("name", [n for n, cls in LAWS.items() if cls.option_specs])
+def test_docs_show_each_laws_option_table(name: str) -> None:
+    """docs/laws.md prints the table the law's declarations give (edit the Option, not the doc)."""
+    from pathlib import Path
+
+    from mrac_analysis.laws.options import options_table
+
+    docs = (Path(__file__).parents[1] / "docs" / "laws.md").read_text(encoding="utf-8")
+    assert f"`{name}`:\n\n{options_table(LAWS[name].option_specs)}\n" in docs

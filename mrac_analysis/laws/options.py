@@ -27,6 +27,7 @@ __all__ = [
     "Option",
     "require_nonnegative",
     "require_positive",
+    "options_table",
     "validation_order",
 ]
 
@@ -230,7 +231,7 @@ class Option:
 
     def describe(self) -> str:
         """``rule``, default and condition in words, for the documentation table."""
-        rule = " or ".join(repr(c) for c in self.choices) if self.rule == CHOICE else self.rule
+        rule = " or ".join(_literal(c) for c in self.choices) if self.rule == CHOICE else self.rule
         if self.required:
             return f"{rule}, required"
         parts = [rule]
@@ -260,3 +261,15 @@ def validation_order(specs: Sequence[Option]) -> tuple[Option, ...]:
             raise ValueError(f"option {spec.name!r} depends on unknown option {spec.when[0]!r}")
     plain = [spec for spec in specs if spec.when is None]
     return (*plain, *(spec for spec in specs if spec.when is not None))
+
+
+def options_table(specs: Sequence[Option]) -> str:
+    """The Markdown table of ``specs`` (key, rule, meaning), as ``docs/laws.md`` shows it."""
+    if not specs:
+        return "No options."
+    rows = ["| option | rule | meaning |", "| --- | --- | --- |"]
+    rows += [
+        f"| `{spec.name}` | {spec.describe()} | {spec.doc.replace('|', chr(92) + '|')} |"
+        for spec in specs
+    ]
+    return "\n".join(rows)
