@@ -19,15 +19,16 @@ from ..exceptions import ScenarioError
 from ..validation import describe, quote
 
 __all__ = [
+    "CHOICE",
     "FLAG",
     "NONNEGATIVE",
     "POSITIVE",
     "UNIT_INTERVAL",
     "VECTOR",
     "Option",
+    "options_table",
     "require_nonnegative",
     "require_positive",
-    "options_table",
     "validation_order",
 ]
 
