@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import sympy
 
+from .laws.base import LawSymbols
 from .structure import exact_number
 
 if TYPE_CHECKING:
@@ -101,11 +102,11 @@ def adaptive_law(design: Design, sigma: sympy.Expr | None = None) -> tuple[sympy
     """
     plant = design.plant
     gamma = sympy.Matrix([[exact_number(float(v)) for v in row] for row in design.gamma])
-    rate = design.law.rate(
+    symbols = LawSymbols(
         theta_hat=sympy.Matrix(estimate_symbols(design)),
         phi=sympy.Matrix(plant.regressor),
         sigma=adaptation_signal(design) if sigma is None else sigma,
         gamma=gamma,
         e=sympy.Matrix(tracking_error_symbols(design)),
     )
-    return tuple(rate)
+    return tuple(design.law.rate(symbols))

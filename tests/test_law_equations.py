@@ -27,7 +27,7 @@ from mrac_analysis.equations import (
     estimate_symbols,
     tracking_error_symbols,
 )
-from mrac_analysis.laws import LAWS, law_from_options
+from mrac_analysis.laws import LAWS, LawSymbols, law_from_options
 from mrac_analysis.structure import exact_number
 
 LESSON_P = ((Fraction(29, 24), Fraction(1, 8)), (Fraction(1, 8), Fraction(5, 24)))
@@ -105,7 +105,7 @@ def test_rate_is_the_update(name: str, options: dict) -> None:
     theta, phi, _, sigma, gamma = random_inputs(rng, p)
     e = rng.normal(size=2)
     gamma_s = sympy.Matrix([[exact_number(float(v)) for v in row] for row in gamma])
-    rate = law.rate(theta_hat=theta_s, phi=phi_s, sigma=sigma_s, gamma=gamma_s, e=e_s)
+    rate = law.rate(LawSymbols(theta_hat=theta_s, phi=phi_s, sigma=sigma_s, gamma=gamma_s, e=e_s))
     assert rate.shape == (p, 1)
     operators = {f.func.__name__ for expr in rate for f in expr.atoms(AppliedUndef)}
     if operators - set(OPERATORS):

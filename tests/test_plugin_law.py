@@ -25,8 +25,15 @@ from mrac_analysis.cli import main
 from mrac_analysis.exceptions import ScenarioError
 from mrac_analysis.experiments import variant_comparison
 from mrac_analysis.experiments.variants import resolve_laws
-from mrac_analysis.laws import LAWS, AdaptiveLaw, Gradient, Option, default_laws, register_law
-from mrac_analysis.laws.base import gradient_direction
+from mrac_analysis.laws import (
+    LAWS,
+    AdaptiveLaw,
+    Gradient,
+    LawSymbols,
+    Option,
+    default_laws,
+    register_law,
+)
 from mrac_analysis.report import build_report
 from mrac_analysis.scenario import design_with
 
@@ -49,16 +56,8 @@ class PluginGradient(AdaptiveLaw):
     def gradient_options(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
         return ({}, {"label_gain": 0.5})
 
-    def rate(
-        self,
-        *,
-        theta_hat: sympy.Matrix,
-        phi: sympy.Matrix,
-        sigma: sympy.Expr,
-        gamma: sympy.Matrix,
-        e: sympy.Matrix,
-    ) -> sympy.Matrix:
-        return gradient_direction(gamma, phi, sigma)
+    def rate(self, s: LawSymbols) -> sympy.Matrix:
+        return s.gradient()
 
 
 @pytest.fixture

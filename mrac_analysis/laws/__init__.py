@@ -14,7 +14,7 @@ from typing import Any
 
 from ..exceptions import ScenarioError
 from ..schema import suggestion
-from .base import AdaptiveLaw
+from .base import AdaptiveLaw, LawSymbols
 from .deadzone import DeadZone
 from .emod import EModification
 from .gradient import Gradient
@@ -29,6 +29,7 @@ __all__ = [
     "DeadZone",
     "EModification",
     "Gradient",
+    "LawSymbols",
     "Normalized",
     "Option",
     "Projection",

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -42,8 +43,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "AdaptiveLaw",
+    "LawSymbols",
     "exact",
-    "gradient_direction",
     "no_post_step",
     "require_nonnegative",
     "require_positive",
@@ -174,26 +175,9 @@ class AdaptiveLaw(ABC):
         return None
 
     @abstractmethod
-    def rate(
-        self,
-        *,
-        theta_hat: sympy.Matrix,
-        phi: sympy.Matrix,
-        sigma: sympy.Expr,
-        gamma: sympy.Matrix,
-        e: sympy.Matrix,
-    ) -> sympy.Matrix:
-        """``thetahat_dot`` as a sympy column, the equation :attr:`update` computes.
-
-        Parameters
-        ----------
-        theta_hat, phi, e : sympy.Matrix
-            Columns of the estimate, the regressor and the tracking error.
-        sigma : sympy.Expr
-            The adaptation signal ``e^T P b`` (a symbol or an expression).
-        gamma : sympy.Matrix
-            The adaptation gain.
-        """
+    def rate(self, s: LawSymbols) -> sympy.Matrix:
+        """``thetahat_dot`` as a sympy column in the symbols ``s``: the equation :attr:`update`
+        computes, for the report (:func:`mrac_analysis.equations.adaptive_law`)."""
 
     def describe(self) -> str:
         """``name(option=value, ...)`` for tables."""
@@ -219,6 +203,26 @@ def exact(value: float) -> sympy.Expr:
     return exact_number(float(value))
 
 
-def gradient_direction(gamma: sympy.Matrix, phi: sympy.Matrix, sigma: sympy.Expr) -> sympy.Matrix:
-    """``Gamma phi sigma``, the lesson's gradient rate (section 5, boxed)."""
-    return (gamma * phi) * sigma
+@dataclass(frozen=True)
+class LawSymbols:
+    """What a law's :meth:`~AdaptiveLaw.rate` is written in (symbols or expressions).
+
+    Attributes
+    ----------
+    theta_hat, phi, e : sympy.Matrix
+        Columns of the estimate, the regressor and the tracking error.
+    sigma : sympy.Expr
+        The adaptation signal ``e^T P b``.
+    gamma : sympy.Matrix
+        The adaptation gain.
+    """
+
+    theta_hat: sympy.Matrix
+    phi: sympy.Matrix
+    sigma: sympy.Expr
+    gamma: sympy.Matrix
+    e: sympy.Matrix
+
+    def gradient(self) -> sympy.Matrix:
+        """``Gamma phi sigma``, the lesson's gradient rate (section 5, boxed)."""
+        return (self.gamma * self.phi) * self.sigma

@@ -14,7 +14,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from .._typing import Float1D, Float2D
-from .base import AdaptiveLaw, exact, gradient_direction
+from .base import AdaptiveLaw, LawSymbols, exact
 from .options import FLAG, NONNEGATIVE, Option
 
 if TYPE_CHECKING:
@@ -109,18 +109,10 @@ class DeadZone(AdaptiveLaw):
     def kink(self) -> str | None:
         return None if self.smooth else "the hard dead zone"
 
-    def rate(
-        self,
-        *,
-        theta_hat: sympy.Matrix,
-        phi: sympy.Matrix,
-        sigma: sympy.Expr,
-        gamma: sympy.Matrix,
-        e: sympy.Matrix,
-    ) -> sympy.Matrix:
+    def rate(self, s: LawSymbols) -> sympy.Matrix:
         import sympy
 
-        norm = sympy.sqrt(sum((v**2 for v in e), sympy.S.Zero))
+        norm = sympy.sqrt(sum((v**2 for v in s.e), sympy.S.Zero))
         # The switch (or the ramp) mu(||e||, d), named rather than spelled out.
         scale = sympy.Function("mu")(norm, exact(self.dead_zone))
-        return gradient_direction(gamma, phi, sigma) * scale
+        return s.gradient() * scale

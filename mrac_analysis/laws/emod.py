@@ -11,7 +11,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from .._typing import Float1D, Float2D
-from .base import AdaptiveLaw, exact, gradient_direction
+from .base import AdaptiveLaw, LawSymbols, exact
 from .options import NONNEGATIVE, Option
 
 if TYPE_CHECKING:
@@ -71,16 +71,8 @@ class EModification(AdaptiveLaw):
     def gradient_options(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
         return ({"mu": 0.0},)
 
-    def rate(
-        self,
-        *,
-        theta_hat: sympy.Matrix,
-        phi: sympy.Matrix,
-        sigma: sympy.Expr,
-        gamma: sympy.Matrix,
-        e: sympy.Matrix,
-    ) -> sympy.Matrix:
+    def rate(self, s: LawSymbols) -> sympy.Matrix:
         import sympy
 
-        leak = exact(self.mu) * sympy.Abs(sigma)
-        return gradient_direction(gamma, phi, sigma) - leak * (gamma * theta_hat)
+        leak = exact(self.mu) * sympy.Abs(s.sigma)
+        return s.gradient() - leak * (s.gamma * s.theta_hat)

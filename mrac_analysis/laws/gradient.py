@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from .._typing import Float1D, Float2D
-from .base import AdaptiveLaw, gradient_direction
+from .base import AdaptiveLaw, LawSymbols
 
 if TYPE_CHECKING:
     import sympy
@@ -50,13 +50,5 @@ class Gradient(AdaptiveLaw):
     def gradient_options(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
         return ({},)
 
-    def rate(
-        self,
-        *,
-        theta_hat: sympy.Matrix,
-        phi: sympy.Matrix,
-        sigma: sympy.Expr,
-        gamma: sympy.Matrix,
-        e: sympy.Matrix,
-    ) -> sympy.Matrix:
-        return gradient_direction(gamma, phi, sigma)
+    def rate(self, s: LawSymbols) -> sympy.Matrix:
+        return s.gradient()

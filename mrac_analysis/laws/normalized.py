@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from .._typing import Float1D, Float2D
-from .base import AdaptiveLaw, exact, gradient_direction
+from .base import AdaptiveLaw, LawSymbols, exact
 from .options import NONNEGATIVE, POSITIVE, Option
 
 if TYPE_CHECKING:
@@ -92,14 +92,6 @@ class Normalized(AdaptiveLaw):
     def gradient_options(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
         return ({"m2_offset": 1.0, "m2_weight": 0.0},)
 
-    def rate(
-        self,
-        *,
-        theta_hat: sympy.Matrix,
-        phi: sympy.Matrix,
-        sigma: sympy.Expr,
-        gamma: sympy.Matrix,
-        e: sympy.Matrix,
-    ) -> sympy.Matrix:
-        m2 = exact(self.m2_offset) + exact(self.m2_weight) * (phi.T * phi)[0, 0]
-        return gradient_direction(gamma, phi, sigma) / m2
+    def rate(self, s: LawSymbols) -> sympy.Matrix:
+        m2 = exact(self.m2_offset) + exact(self.m2_weight) * (s.phi.T * s.phi)[0, 0]
+        return s.gradient() / m2

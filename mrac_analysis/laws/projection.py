@@ -30,7 +30,7 @@ import numpy as np
 
 from .._typing import ArrayLike, Float1D, Float2D
 from ..exceptions import ScenarioError
-from .base import AdaptiveLaw, gradient_direction
+from .base import AdaptiveLaw, LawSymbols
 from .options import CHOICE, POSITIVE, UNIT_INTERVAL, VECTOR, Option
 
 if TYPE_CHECKING:
@@ -298,19 +298,11 @@ class Projection(AdaptiveLaw):
     def kink(self) -> str | None:
         return "the projection's post-step (active only on the boundary)"
 
-    def rate(
-        self,
-        *,
-        theta_hat: sympy.Matrix,
-        phi: sympy.Matrix,
-        sigma: sympy.Expr,
-        gamma: sympy.Matrix,
-        e: sympy.Matrix,
-    ) -> sympy.Matrix:
+    def rate(self, s: LawSymbols) -> sympy.Matrix:
         import sympy
 
         # The operator is named, not spelled out: component i of Proj(thetahat, Gamma phi sigma).
-        direction = list(gradient_direction(gamma, phi, sigma))
+        direction = list(s.gradient())
         return sympy.Matrix(
             [sympy.Function(f"Proj_{i + 1}")(*direction) for i in range(len(direction))]
         )

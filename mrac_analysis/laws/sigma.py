@@ -14,7 +14,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from .._typing import Float1D, Float2D
-from .base import AdaptiveLaw, exact, gradient_direction
+from .base import AdaptiveLaw, LawSymbols, exact
 from .options import FLAG, NONNEGATIVE, POSITIVE, Option
 
 if TYPE_CHECKING:
@@ -115,20 +115,12 @@ class SigmaModification(AdaptiveLaw):
     def kink(self) -> str | None:
         return "the switching sigma leakage" if self.switching else None
 
-    def rate(
-        self,
-        *,
-        theta_hat: sympy.Matrix,
-        phi: sympy.Matrix,
-        sigma: sympy.Expr,
-        gamma: sympy.Matrix,
-        e: sympy.Matrix,
-    ) -> sympy.Matrix:
+    def rate(self, s: LawSymbols) -> sympy.Matrix:
         import sympy
 
         leak: sympy.Expr = exact(self.sigma)
         if self.switching:
             # The ramp w(||thetahat||, M0) from 0 at M0 to 1 at 2 M0, named, not spelled out.
-            norm = sympy.sqrt(sum((v**2 for v in theta_hat), sympy.S.Zero))
+            norm = sympy.sqrt(sum((v**2 for v in s.theta_hat), sympy.S.Zero))
             leak = leak * sympy.Function("w")(norm, exact(self.M0 or 0.0))
-        return gradient_direction(gamma, phi, sigma) - leak * (gamma * theta_hat)
+        return s.gradient() - leak * (s.gamma * s.theta_hat)
