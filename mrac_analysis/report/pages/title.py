@@ -1,5 +1,7 @@
 """Page 1: the scenario, its symbolic model typeset with mathtext, versions and the scenario
-hash (moved verbatim from the former ``report/figures.py``)."""
+hash. The control law, ``sigma = e^T P b`` and the adaptive law come from
+:mod:`mrac_analysis.equations` (the law's own :meth:`~mrac_analysis.laws.AdaptiveLaw.rate`),
+never rebuilt here."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ from typing import TYPE_CHECKING
 import sympy
 from matplotlib.figure import Figure
 
+from ...equations import adaptation_signal, adaptive_law, control_law_terms
 from ...experiments.gain_sweep import gamma_label
 from ...expressions import to_mathtext
 from ..style import FONT, SMALL
@@ -53,32 +56,15 @@ def _model_equations(design: Design, certificates: CertificateSet) -> list[tuple
         lines.append(("reference model", rf"${_dotted(to_mathtext(xm[i]))} = {to_mathtext(rhs)}$"))
     lines.append(("command", rf"$r(t) = {to_mathtext(design.reference.command)}$"))
     hats = _hat_names(plant.parameters)
-    law = _ordered_sum(design.control_law_terms(), hats)
+    law = _ordered_sum(control_law_terms(design), hats)
     lines.append(("control law", rf"$u = {law}$"))
-    e = [sympy.Symbol(f"e{i + 1}") for i in range(plant.n_states)]
-    exact = certificates.lyapunov.P_exact
-    if exact is not None:
-        p_mat = sympy.Matrix(
-            [[sympy.Rational(v.numerator, v.denominator) for v in row] for row in exact]
-        )
-    else:
-        p_mat = sympy.Matrix(design.P.tolist())
-    b_vec = sympy.Matrix([_rational(v) for v in plant.b])
-    sigma_expr = (sympy.Matrix([e]) * p_mat * b_vec)[0, 0]
+    sigma_expr = adaptation_signal(design, certificates.lyapunov.P_exact)
     sigma_sym = sympy.Symbol("sigma_e")
     sigma_text = to_mathtext(sigma_expr).replace(r"\frac", r"\dfrac")
     lines.append(("adaptation signal", rf"$\sigma_e = e^T P b = {sigma_text}$"))
-    gamma = design.gamma
-    for i, th in enumerate(plant.parameters):
-        update = (
-            sum(
-                (_rational(gamma[i, j]) * plant.regressor[j] for j in range(plant.n_parameters)),
-                sympy.S.Zero,
-            )
-            * sigma_sym
-        )
+    for th, update in zip(plant.parameters, adaptive_law(design, sigma_sym), strict=True):
         hat = hats[sympy.Symbol(f"{th.name}_hat")]
-        rate = to_mathtext(update, {sigma_sym: r"\sigma_e"})
+        rate = to_mathtext(update, {sigma_sym: r"\sigma_e", **hats})
         lines.append(("adaptive law", rf"${_dotted(hat)} = {rate}$"))
     return lines
 
@@ -118,7 +104,7 @@ def title_page(
         fig.text(
             0.19,
             y,
-            _wrap(f"{law.describe()} modifies the gradient rate above: {law.guarantee}", 90),
+            _wrap(f"{law.describe()}, the rate above: {law.guarantee}", 90),
             fontsize=FONT,
             va="center",
         )
