@@ -43,29 +43,8 @@ check reports, instead of raising out of compiled code. No ``fastmath``: results
 bit-identical to the previous kernel, run to run, and batch to single run.
 """
 
-METHOD_RK4 = 0
-METHOD_SAMPLED = 1
-SAT_CLIP = 0
-SAT_FREEZE = 1
-SAT_HEDGE = 2
-# Indices into the metrics vector written by ``run`` (mirrored in ``simulation.metrics``).
-M_PEAK_E = 0
-M_INT_E2 = 1
-M_PEAK_U = 2
-M_TIME_SAT = 3
-M_MAX_THETA = 4
-M_FIT_N = 5
-M_FIT_T = 6
-M_FIT_Y = 7
-M_FIT_TT = 8
-M_FIT_TY = 9
-N_METRICS = 10
-# Columns of the auxiliary record: applied and commanded control, e^T P b, command.
-AUX_U = 0
-AUX_U_CMD = 1
-AUX_SIGMA = 2
-AUX_R = 3
-N_AUX = 4
+# The codes METHOD_* / SAT_*, the record columns AUX_* / N_AUX and the metric indices
+# M_* / N_METRICS are printed by codegen from simulation.signature (defined once there).
 # RK4 stage nodes c_s and weights w_s (the final combination is k1 + 2 k2 + 2 k3 + k4).
 RK4_NODES = (0.0, 0.5, 0.5, 1.0)
 RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
@@ -90,32 +69,7 @@ def controller(x, calls, zs, Pb, kx, kr, r, phi, e):
 
 
 @njit(cache=True, error_model="numpy")
-def run(
-    dt,
-    n_steps,
-    record_every,
-    method,
-    sample_ratio,
-    z0,
-    theta_true,
-    kx,
-    kr,
-    Am,
-    bm,
-    b,
-    Pb,
-    gamma,
-    law_params,
-    limit,
-    sat_mode,
-    noise,
-    has_noise,
-    rec_t,
-    rec_z,
-    rec_aux,
-    metrics,
-    status,
-):
+def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
     """The closed loop: integrate ``n_steps`` fixed steps from ``z0``.
 
     Every ``record_every``-th sample and the last go to ``rec_t`` / ``rec_z``
@@ -125,12 +79,12 @@ def run(
     at the last finite sample before it). Metrics are accumulated at every step (not only
     recorded ones), so a decimated record loses no peak.
 
-    ``method``, ``sat_mode`` and ``has_noise`` must match the structure compiled into this
+    ``method``, ``saturation`` and ``has_noise`` must match the structure compiled into this
     kernel (``K_SAMPLED``, ``K_SAT_MODE``, ``K_HAS_NOISE``); they are checked, not used.
     """
     if (
         (method == METHOD_SAMPLED) != K_SAMPLED
-        or sat_mode != K_SAT_MODE
+        or saturation != K_SAT_MODE
         or has_noise != K_HAS_NOISE
     ):
         raise ValueError("kernel inputs do not match the structure this kernel was compiled for")
@@ -293,7 +247,7 @@ def run(
                         if ucmd_stage > limit
                         else (-limit if ucmd_stage < -limit else ucmd_stage)
                     )
-            plant_rhs(ztmp, u_stage, theta_true, ts_stage, calls, kd)
+            plant_rhs(ztmp, u_stage, theta, ts_stage, calls, kd)
             for i in range(n):
                 model = bm[i] * r_stage
                 for q in range(n):
@@ -348,30 +302,7 @@ def run(
 
 
 @njit(error_model="numpy")
-def batch_member(
-    j,
-    dt,
-    n_steps,
-    method,
-    sample_ratio,
-    z0,
-    theta_true,
-    kx,
-    kr,
-    Am,
-    bm,
-    b,
-    Pb,
-    gamma,
-    law_params,
-    limit,
-    sat_mode,
-    noise,
-    has_noise,
-    final,
-    metrics,
-    status,
-):
+def batch_member(j, BATCH_INPUTS, final, metrics, status):
     """Run ``j`` of a batch: row ``j`` of every per-run array is its input.
 
     The record keeps only the first and the last sample (``record_every = n_steps``); the last
@@ -381,60 +312,13 @@ def batch_member(
     rec_t = np.zeros(2)
     rec_z = np.zeros((2, m))
     rec_aux = np.zeros((2, N_AUX))
-    count = run(
-        dt,
-        n_steps,
-        max(n_steps, 1),
-        method,
-        sample_ratio,
-        z0[j],
-        theta_true[j],
-        kx[j],
-        kr[j],
-        Am[j],
-        bm[j],
-        b,
-        Pb[j],
-        gamma[j],
-        law_params[j],
-        limit[j],
-        sat_mode,
-        noise,
-        has_noise,
-        rec_t,
-        rec_z,
-        rec_aux,
-        metrics[j],
-        status[j],
-    )
+    count = run(MEMBER_ARGUMENTS, rec_t, rec_z, rec_aux, metrics[j], status[j])
     for i in range(m):
         final[j, i] = rec_z[count - 1, i] if status[j, 0] < 0 else np.nan
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def run_batch(
-    dt,
-    n_steps,
-    method,
-    sample_ratio,
-    z0,
-    theta_true,
-    kx,
-    kr,
-    Am,
-    bm,
-    b,
-    Pb,
-    gamma,
-    law_params,
-    limit,
-    sat_mode,
-    noise,
-    has_noise,
-    final,
-    metrics,
-    status,
-):
+def run_batch(BATCH_INPUTS, final, metrics, status):
     """Independent unrecorded runs on numba's threads (Monte Carlo); see :func:`batch_member`.
 
     ``final[j]`` receives the last state (NaN for a run that went non-finite), ``metrics[j]``
@@ -442,83 +326,15 @@ def run_batch(
     :func:`run`, so its numbers depend neither on the batching nor on the number of threads.
     """
     for j in prange(z0.shape[0]):
-        batch_member(
-            j,
-            dt,
-            n_steps,
-            method,
-            sample_ratio,
-            z0,
-            theta_true,
-            kx,
-            kr,
-            Am,
-            bm,
-            b,
-            Pb,
-            gamma,
-            law_params,
-            limit,
-            sat_mode,
-            noise,
-            has_noise,
-            final,
-            metrics,
-            status,
-        )
+        batch_member(j, BATCH_INPUTS, final, metrics, status)
 
 
 @njit(cache=True, error_model="numpy")
-def run_many(
-    dt,
-    n_steps,
-    method,
-    sample_ratio,
-    z0,
-    theta_true,
-    kx,
-    kr,
-    Am,
-    bm,
-    b,
-    Pb,
-    gamma,
-    law_params,
-    limit,
-    sat_mode,
-    noise,
-    has_noise,
-    final,
-    metrics,
-    status,
-):
+def run_many(BATCH_INPUTS, final, metrics, status):
     """:func:`run_batch` on the calling thread only (for callers that are themselves parallel,
     such as Dask worker threads: no threading layer is involved)."""
     for j in range(z0.shape[0]):
-        batch_member(
-            j,
-            dt,
-            n_steps,
-            method,
-            sample_ratio,
-            z0,
-            theta_true,
-            kx,
-            kr,
-            Am,
-            bm,
-            b,
-            Pb,
-            gamma,
-            law_params,
-            limit,
-            sat_mode,
-            noise,
-            has_noise,
-            final,
-            metrics,
-            status,
-        )
+        batch_member(j, BATCH_INPUTS, final, metrics, status)
 
 
 @njit(cache=True, error_model="numpy")

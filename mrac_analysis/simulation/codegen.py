@@ -34,6 +34,7 @@ from .._version import __version__
 from ..expressions import to_numba_source
 from ..io import write_text_atomically
 from ..laws import LAWS
+from .signature import constant_lines, kernel_text
 
 __all__ = [
     "KernelSource",
@@ -83,7 +84,7 @@ class KernelStructure:
     sampled : bool
         Forward-Euler estimator at a sample period (section 8.1) instead of RK4 throughout.
     saturation : int
-        Actuator mode: 0 clip, 1 freeze, 2 hedge (``SAT_*`` in the kernel body).
+        Actuator mode: 0 clip, 1 freeze, 2 hedge (:data:`~.signature.SATURATION`).
     has_noise : bool
         Measurement noise is added to the state the controller sees.
     """
@@ -269,7 +270,9 @@ def kernel_module_source(
     lines.append(f'law_update = njit({_OPTIONS}, inline="always")(_law_update_py)')
     lines.append(f"law_post = njit({_OPTIONS})(_law_post_py)")
     lines += structure.lines()
-    text = source.text + "\n".join(lines) + "\n\n" + _BODY.read_text(encoding="utf-8")
+    lines += constant_lines()
+    body = kernel_text(_BODY.read_text(encoding="utf-8"))
+    text = source.text + "\n".join(lines) + "\n\n" + body
     # numba freezes a law module's constants into the machine code, so the whole modules count.
     modules = sorted({cls.update.__module__, cls.post_step.__module__})
     law_sources = "".join(inspect.getsource(sys.modules[name]) for name in modules)

@@ -1,0 +1,295 @@
+"""The kernel's numeric inputs: one run (:class:`KernelInputs`), a stacked batch
+(:class:`BatchInputs`), packing them from a design (:func:`kernel_inputs`) and the one check
+between Python and compiled code (:func:`check_inputs`).
+
+Every list of arguments here derives from :data:`~.signature.KERNEL_ARGS`, the list the
+generated kernel's signatures are printed from: the fields of both dataclasses are checked
+against it at import, ``arguments()`` follows its order, a batch stacks its per-run entries and
+shares the others, and every argument is checked by its name and shape rule.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from .._typing import Float1D, Float2D
+from ..design import Design
+from ..exceptions import ScenarioError
+from .kernels import check_structure, kernel_lyapunov_matrix
+from .signature import BATCH_ARGS, KERNEL_ARGS, METHODS, SATURATION, KernelArg, check_fields
+
+__all__ = ["BatchInputs", "KernelInputs", "check_inputs", "kernel_inputs", "own_array"]
+
+Float3D = npt.NDArray[np.float64]
+
+_MAX_INT64 = 2**63 - 1
+
+
+@dataclass(frozen=True)
+class KernelInputs:
+    """The numeric arguments of the kernel's ``run`` for one design (all float64/int64), one
+    field per entry of :data:`~.signature.KERNEL_ARGS`.
+
+    ``law`` names the adaptive law the kernel must be bound to (it is not an argument of
+    ``run``: the law is compiled in, see :mod:`~mrac_analysis.simulation.codegen`).
+    """
+
+    dt: float
+    n_steps: int
+    record_every: int
+    method: int
+    sample_ratio: int
+    z0: Float1D
+    theta: Float1D
+    kx: Float1D
+    kr: float
+    Am: Float2D
+    bm: Float1D
+    b: Float1D
+    Pb: Float1D
+    gamma: Float2D
+    law_params: Float1D
+    limit: float
+    saturation: int
+    noise: Float2D
+    has_noise: bool
+    law: str
+
+    def arguments(self) -> tuple[Any, ...]:
+        """Positional arguments of ``run`` before the output buffers, in the order of
+        :data:`~.signature.KERNEL_ARGS` (the order the signature is printed in)."""
+        return tuple(getattr(self, arg.name) for arg in KERNEL_ARGS)
+
+
+@dataclass(frozen=True)
+class BatchInputs:
+    """Kernel inputs of several runs of one kernel, stacked: row ``j`` of each per-run array
+    (``per_run`` in :data:`~.signature.KERNEL_ARGS`) is run j; the others are shared.
+
+    Build with :meth:`stack`; :meth:`group_key` tells which inputs may share a batch.
+    """
+
+    dt: float
+    n_steps: int
+    method: int
+    sample_ratio: int
+    z0: Float2D
+    theta: Float2D
+    kx: Float2D
+    kr: Float1D
+    Am: Float3D
+    bm: Float2D
+    b: Float1D
+    Pb: Float2D
+    gamma: Float3D
+    law_params: Float2D
+    limit: Float1D
+    saturation: int
+    noise: Float2D
+    has_noise: bool
+    law: str
+
+    @staticmethod
+    def group_key(inputs: KernelInputs) -> tuple[Any, ...]:
+        """Inputs with equal keys can share a batch if their noise is also equal (same shared
+        values and per-run shapes; the noise content is compared by :meth:`stack`)."""
+        key: list[Any] = [inputs.law]
+        for arg in BATCH_ARGS:
+            value = getattr(inputs, arg.name)
+            if arg.per_run:
+                key.append(np.shape(value))
+            elif arg.kind == "array":
+                key.append(value.shape if arg.name == "noise" else value.tobytes())
+            else:
+                key.append(value)
+        return tuple(key)
+
+    @classmethod
+    def stack(cls, inputs: Sequence[KernelInputs]) -> BatchInputs:
+        """Stack runs that share a :meth:`group_key` and the same noise."""
+        if not inputs:
+            raise ValueError("BatchInputs.stack: no runs")
+        first = inputs[0]
+        key = cls.group_key(first)
+        for j, item in enumerate(inputs):
+            same_noise = item.noise is first.noise or np.array_equal(item.noise, first.noise)
+            if cls.group_key(item) != key or not same_noise:
+                raise ValueError(
+                    f"BatchInputs.stack: run {j} differs from run 0 in a shared setting, a "
+                    "shape or the noise"
+                )
+        values: dict[str, Any] = {"law": first.law}
+        for arg in BATCH_ARGS:
+            if arg.per_run:
+                values[arg.name] = np.ascontiguousarray(
+                    np.stack([np.asarray(getattr(item, arg.name), np.float64) for item in inputs])
+                )
+            else:
+                values[arg.name] = getattr(first, arg.name)
+        return cls(**values)
+
+    def __len__(self) -> int:
+        return int(self.z0.shape[0])
+
+    def rows(self, start: int, stop: int) -> BatchInputs:
+        """Runs ``start:stop`` (for chunks)."""
+        rows: dict[str, Any] = {
+            arg.name: np.ascontiguousarray(getattr(self, arg.name)[start:stop])
+            for arg in BATCH_ARGS
+            if arg.per_run
+        }
+        return replace(self, **rows)
+
+    def arguments(self) -> tuple[Any, ...]:
+        """Positional arguments of ``run_batch`` / ``run_many`` before the output buffers, in
+        the order of :data:`~.signature.BATCH_ARGS`."""
+        return tuple(getattr(self, arg.name) for arg in BATCH_ARGS)
+
+
+check_fields(KernelInputs, KERNEL_ARGS, extra=("law",))
+check_fields(BatchInputs, BATCH_ARGS, extra=("law",))
+
+
+def _check_array(name: str, value: Any, shape: tuple[int, ...], *, limit: bool = False) -> None:
+    """The compiled kernel indexes without bounds checks: an argument must be exactly this."""
+    if not isinstance(value, np.ndarray):
+        raise ScenarioError(
+            f"kernel input {name}: expected a float64 array of shape {shape}, got "
+            f"{type(value).__name__}"
+        )
+    if value.shape != shape:
+        raise ScenarioError(f"kernel input {name}: expected shape {shape}, got shape {value.shape}")
+    if value.dtype != np.float64:
+        raise ScenarioError(
+            f"kernel input {name}: expected dtype float64, got {value.dtype} (shape {shape})"
+        )
+    if not value.flags.c_contiguous:
+        raise ScenarioError(f"kernel input {name}: must be C-contiguous (shape {shape})")
+    # An actuator limit may be inf (none) but must be > 0; everything else is finite.
+    bad = (np.isnan(value) | (value <= 0)) if limit else ~np.isfinite(value)
+    if np.any(bad):
+        first = tuple(int(i) for i in np.argwhere(bad)[0])
+        what = "NaN or <= 0" if limit else "non-finite"
+        raise ScenarioError(f"kernel input {name}: {what} entry at index {first}")
+
+
+def _check_whole(name: str, value: Any, lowest: int) -> None:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ScenarioError(f"kernel input {name}: expected a whole number, got {value!r}")
+    if not lowest <= int(value) <= _MAX_INT64:
+        raise ScenarioError(f"kernel input {name}: expected {lowest} <= {name}, got {value!r}")
+
+
+def _check_real(name: str, value: Any, *, positive: bool = False, infinite: bool = False) -> None:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (float, int, np.number)):
+        raise ScenarioError(f"kernel input {name}: expected a number, got {value!r}")
+    number = float(value)
+    if np.isnan(number) or (np.isinf(number) and not infinite):
+        raise ScenarioError(f"kernel input {name}: expected a finite number, got {value!r}")
+    if positive and number <= 0:
+        raise ScenarioError(f"kernel input {name}: must be > 0, got {value!r}")
+
+
+def _check_one(
+    arg: KernelArg, value: Any, lead: tuple[int, ...], sizes: dict[str, tuple[int, ...]]
+) -> None:
+    if arg.kind in ("code", "flag"):
+        return  # the structure, checked against the compiled one
+    if arg.kind == "whole":
+        _check_whole(arg.name, value, arg.lowest)
+    elif arg.kind == "real" and not lead:
+        _check_real(arg.name, value, positive=arg.positive, infinite=arg.infinite)
+    else:
+        shape = lead + tuple(size for dim in arg.shape for size in sizes[dim])
+        _check_array(arg.name, value, shape, limit=arg.positive and arg.infinite)
+
+
+def check_inputs(
+    kernel: ModuleType, inputs: KernelInputs | BatchInputs, *, law_params_size: int | None = None
+) -> None:
+    """The one check between Python and the compiled kernel, for single runs and batches.
+
+    The kernel reads its arrays without bounds checks (numba), so an array of the wrong shape
+    reads or writes past its end and corrupts memory. Every argument of
+    :data:`~.signature.KERNEL_ARGS` is checked by name against its shape rule with the kernel's
+    ``N_STATES`` and ``N_PARAMS``: shape, dtype float64, C order, finite entries; the scalars
+    for type and range; the structure for what was compiled in (:func:`check_structure`).
+    ``law_params_size`` (the design's packed law options, where the caller knows the design)
+    fixes the length of ``law_params``.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the argument, the expected and the received shape or value.
+    ValueError
+        For a structure other than the kernel's.
+    """
+    check_structure(kernel, inputs)
+    n, p = int(kernel.N_STATES), int(kernel.N_PARAMS)
+    batch = isinstance(inputs, BatchInputs)
+    lead: tuple[int, ...] = ()
+    if batch:
+        lead = (int(np.shape(inputs.z0)[0]) if np.ndim(inputs.z0) else -1,)
+    params = np.shape(inputs.law_params)[-1:] if law_params_size is None else (law_params_size,)
+    rows = int(inputs.n_steps) + 1 if inputs.has_noise else int(np.shape(inputs.noise)[0] or 1)
+    sizes = {"n": (n,), "p": (p,), "m": (2 * n + p,), "params": tuple(params), "rows": (rows,)}
+    for arg in BATCH_ARGS if batch else KERNEL_ARGS:
+        _check_one(arg, getattr(inputs, arg.name), lead if arg.per_run else (), sizes)
+
+
+def _noise(design: Design) -> tuple[Float2D, bool]:
+    n = design.plant.n_states
+    spec = design.uncertainty.noise
+    if spec is None:
+        return np.zeros((1, n)), False
+    rng = np.random.default_rng(spec.seed)
+    noise = rng.standard_normal((design.simulation.n_steps + 1, n)) * spec.std
+    return np.ascontiguousarray(noise, dtype=np.float64), True
+
+
+def own_array(value: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """A writable C-ordered float64 copy: a design's arrays are read-only, which numba compiles
+    as a type of its own (a second kernel signature), and the kernel must never hold them."""
+    return np.array(value, dtype=np.float64, order="C", copy=True)
+
+
+def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInputs:
+    """Pack a design's numbers for the kernel (``theta`` overrides the true parameters).
+
+    The arrays are the kernel's own writable copies (see :func:`check_inputs`)."""
+    plant = design.plant
+    p = plant.n_parameters
+    settings = design.simulation
+    noise, has_noise = _noise(design)
+    z0 = np.concatenate(
+        [design.initial_state, design.reference.initial_state, design.initial_estimate]
+    ).astype(np.float64)
+    P = kernel_lyapunov_matrix(design)
+    return KernelInputs(
+        dt=float(settings.dt),
+        n_steps=int(settings.n_steps),
+        record_every=int(settings.record_every),
+        method=METHODS[settings.method],
+        sample_ratio=int(settings.sample_ratio),
+        z0=z0,
+        theta=np.array(plant.theta if theta is None else theta, dtype=np.float64).reshape(p),
+        kx=own_array(design.gains.kx),
+        kr=float(design.gains.kr),
+        Am=own_array(design.reference.Am),
+        bm=own_array(design.reference.bm),
+        b=own_array(plant.b),
+        Pb=np.ascontiguousarray(P @ plant.b, dtype=np.float64),
+        gamma=own_array(design.gamma),
+        law_params=np.ascontiguousarray(design.law.pack(p), dtype=np.float64),
+        limit=float(np.inf if design.actuator.limit is None else design.actuator.limit),
+        saturation=SATURATION[design.actuator.mode],
+        noise=noise,
+        has_noise=has_noise,
+        law=design.law.name,
+    )
