@@ -14,12 +14,12 @@ import zlib
 from collections.abc import Callable
 from typing import Any
 
-import numba
 import numpy as np
 import pytest
 
 from mrac_analysis.exceptions import ScenarioError
 from mrac_analysis.laws import LAWS, AdaptiveLaw, Projection, law_from_options
+from mrac_analysis.laws._kernels import jit_law_function, law_context
 from mrac_analysis.laws.gradient import gradient_update
 
 LAW_NAMES = list(LAWS)
@@ -88,7 +88,7 @@ def norm(v: np.ndarray) -> float:
 
 def call(law: AdaptiveLaw, theta, phi, e, sigma, gamma, params) -> np.ndarray:
     out = np.full(len(phi), np.nan)
-    law.update(theta, phi, e, float(sigma), gamma, params, out)
+    law.update(law_context(theta, phi, e, float(sigma), gamma, params), out)
     return out
 
 
@@ -105,11 +105,12 @@ _COMPILED: dict[tuple[str, str], Any] = {}
 
 
 def compiled(fn: Callable[..., None]) -> Any:
-    """Compile ``fn`` the way the simulation kernel does: import by module and name, njit."""
+    """Compile ``fn`` the way the simulation kernel does: import by module and name, njit (with
+    the shared helpers it calls compiled, ``laws._kernels.jit_law_function``)."""
     key = (fn.__module__, fn.__name__)
     if key not in _COMPILED:
         source = getattr(importlib.import_module(fn.__module__), fn.__name__)
-        _COMPILED[key] = numba.njit(cache=True)(source)
+        _COMPILED[key] = jit_law_function(source, inline=False)
     return _COMPILED[key]
 
 
@@ -129,14 +130,14 @@ def test_numba_agrees_with_python_and_is_finite(name: str, p: int) -> None:
             frozen = [a.copy() for a in (theta, phi, e, gamma, params)]
             py = call(law, theta, phi, e, sigma, gamma, params)
             jit = np.full(p, np.nan)
-            jit_update(theta, phi, e, sigma, gamma, params, jit)
+            jit_update(law_context(theta, phi, e, sigma, gamma, params), jit)
             assert np.all(np.isfinite(py)), (law, theta, phi, e, sigma)
             np.testing.assert_allclose(jit, py, rtol=1e-15, atol=1e-15)
             for before, after in zip(frozen, (theta, phi, e, gamma, params), strict=True):
                 np.testing.assert_array_equal(before, after)
             theta_py, theta_jit = theta.copy(), theta.copy()
-            law.post_step(theta_py, params)
-            jit_post(theta_jit, params)
+            law.post_step(law_context(theta_py, phi, e, sigma, gamma, params))
+            jit_post(law_context(theta_jit, phi, e, sigma, gamma, params))
             assert np.all(np.isfinite(theta_py))
             np.testing.assert_allclose(theta_jit, theta_py, rtol=1e-15, atol=1e-15)
 
@@ -153,7 +154,7 @@ def test_reduces_to_gradient_when_modification_is_zero(name: str, p: int) -> Non
         for _ in range(40):
             theta, phi, e, sigma, gamma = random_inputs(rng, p)
             ref = np.empty(p)
-            gradient_update(theta, phi, e, sigma, gamma, params, ref)
+            gradient_update(law_context(theta, phi, e, sigma, gamma, params), ref)
             np.testing.assert_array_equal(call(law, theta, phi, e, sigma, gamma, params), ref)
 
 
@@ -337,7 +338,7 @@ def test_projection_estimate_never_leaves_the_set(
             k3 = f(theta + 0.5 * dt * k2)
             k4 = f(theta + dt * k3)
             theta = theta + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        law.post_step(theta, params)
+        law.post_step(law_context(theta, params=params))
         assert _inside(law, theta), theta
         law.check_initial(theta)
         if law.bound is not None:
@@ -365,7 +366,7 @@ def test_smooth_projection_is_the_gradient_inside_the_inner_set(kind: str, p: in
             theta = centre + half * shrink * rng.uniform(-0.999, 0.999, size=p)
         _, phi, e, sigma, gamma = random_inputs(rng, p)
         ref = np.empty(p)
-        gradient_update(theta, phi, e, sigma, gamma, params, ref)
+        gradient_update(law_context(theta, phi, e, sigma, gamma, params), ref)
         np.testing.assert_array_equal(call(law, theta, phi, e, sigma, gamma, params), ref)
 
 
@@ -451,7 +452,7 @@ def test_exact_projection_keeps_the_gradient_direction() -> None:
     for _ in range(50):
         theta, phi, e, sigma, gamma = random_inputs(rng, 3)
         ref = np.empty(3)
-        gradient_update(theta, phi, e, sigma, gamma, params, ref)
+        gradient_update(law_context(theta, phi, e, sigma, gamma, params), ref)
         np.testing.assert_array_equal(call(law, theta, phi, e, sigma, gamma, params), ref)
 
 
@@ -462,12 +463,12 @@ def test_projection_post_step_is_the_euclidean_projection() -> None:
     for _ in range(200):
         theta = rng.normal(size=3) * 10.0 ** rng.uniform(-1, 3)
         projected = theta.copy()
-        ball.post_step(projected, ball.pack(3))
+        ball.post_step(law_context(projected, params=ball.pack(3)))
         expected = theta if norm(theta) <= BALL_BOUND else theta * BALL_BOUND / norm(theta)
         np.testing.assert_allclose(projected, expected, rtol=1e-13)
         assert norm(projected) <= BALL_BOUND
         clipped = theta.copy()
-        cube.post_step(clipped, cube.pack(3))
+        cube.post_step(law_context(clipped, params=cube.pack(3)))
         np.testing.assert_array_equal(clipped, np.clip(theta, BOX_LOWER, BOX_UPPER))
 
 
@@ -562,7 +563,7 @@ def test_hard_dead_zone_is_off_inside_and_the_gradient_outside() -> None:
         assert np.all(call(law, theta, phi, inside, sigma, gamma, params) == 0.0)
         outside = _with_error_norm(rng, d * rng.uniform(1.001, 100.0))
         ref = np.empty(3)
-        gradient_update(theta, phi, outside, sigma, gamma, params, ref)
+        gradient_update(law_context(theta, phi, outside, sigma, gamma, params), ref)
         np.testing.assert_array_equal(call(law, theta, phi, outside, sigma, gamma, params), ref)
 
 
@@ -573,7 +574,7 @@ def test_smooth_dead_zone_ramps_continuously_from_d_to_2d() -> None:
     params = law.pack(3)
     theta, phi, _, sigma, gamma = random_inputs(rng, 3)
     ref = np.empty(3)
-    gradient_update(theta, phi, np.ones(2), sigma, gamma, params, ref)
+    gradient_update(law_context(theta, phi, np.ones(2), sigma, gamma, params), ref)
     direction = _with_error_norm(rng, 1.0)
 
     def scale(size: float) -> float:
@@ -604,7 +605,7 @@ def test_normalized_divides_by_m2_and_bounds_the_rate() -> None:
         theta, phi, e, sigma, gamma = random_inputs(rng, 3)
         out = call(law, theta, phi, e, sigma, gamma, params)
         ref = np.empty(3)
-        gradient_update(theta, phi, e, sigma, gamma, params, ref)
+        gradient_update(law_context(theta, phi, e, sigma, gamma, params), ref)
         np.testing.assert_allclose(out, ref / (c0 + c1 * phi @ phi), rtol=1e-14)
         bound = np.linalg.norm(gamma, 2) * abs(sigma) / (2.0 * math.sqrt(c0 * c1))
         assert np.linalg.norm(out) <= bound * (1 + 1e-12)

@@ -1,15 +1,20 @@
 """The contract every adaptive law fulfils.
 
 A law is a small immutable object holding its validated options (``sigma``, ``bound``, ...) and two
-plain, numba-compatible functions written once and used by every simulation path:
+plain, numba-compatible functions written once and used by every simulation path, both over a
+context ``ctx`` (:data:`~mrac_analysis.laws._kernels.LawContext`: ``t, x, r, u, e, sigma, phi,
+theta_hat, state, gamma, params, step``):
 
-``update(theta_hat, phi, e, sigma, gamma, params, out)``
-    writes ``thetahat_dot`` into ``out``. ``sigma`` is the scalar ``e^T P b`` of the lesson
-    (section 5), ``gamma`` the adaptation-gain matrix, ``params`` the float vector from
-    :meth:`AdaptiveLaw.pack`.
-``post_step(theta_hat, params)``
-    applied to the estimate after each integration step (an exact projection); a no-op for most
-    laws.
+``update(ctx, out)``
+    writes ``thetahat_dot`` into ``out``. ``ctx.sigma`` is the scalar ``e^T P b`` of the lesson
+    (section 5), ``ctx.gamma`` the adaptation-gain matrix, ``ctx.params`` the float vector from
+    :meth:`AdaptiveLaw.pack`, ``ctx.state`` the law's own state (read-only here).
+``post_step(ctx)``
+    runs after each estimator step: may change ``ctx.theta_hat`` in place (an exact projection)
+    and the law's own ``ctx.state`` (its discrete-time update); a no-op for most laws.
+
+A law with a state of its own declares its length (:meth:`AdaptiveLaw.state_size`) and initial
+value (:meth:`AdaptiveLaw.initial_state`); the kernel allocates it and passes it in ``ctx``.
 
 The simulation kernel generator imports these two functions by module and name and compiles them
 with numba, so the law's equation exists in exactly one place.
@@ -27,13 +32,9 @@ import numpy as np
 from .._typing import Float1D
 from ..exceptions import ScenarioError
 from ..validation import describe, printable, quote
+from ._kernels import no_post_step
 
 __all__ = ["AdaptiveLaw", "no_post_step", "require_nonnegative", "require_positive"]
-
-
-def no_post_step(theta_hat: Float1D, params: Float1D) -> None:
-    """Leave the estimate as the integrator produced it."""
-    return None
 
 
 def _number(name: str, value: Any, law: str) -> float:
@@ -112,6 +113,14 @@ class AdaptiveLaw(ABC):
     def pack(self, n_parameters: int) -> Float1D:
         """The law's options as the float vector handed to :attr:`update` (empty by default)."""
         return np.zeros(0, dtype=np.float64)
+
+    def state_size(self, n_states: int, n_parameters: int) -> int:
+        """Length of the law's own state (``ctx.state``); 0 (none) by default."""
+        return 0
+
+    def initial_state(self, n_states: int, n_parameters: int) -> Float1D:
+        """The law's own state at ``t = 0`` (zeros of :meth:`state_size` by default)."""
+        return np.zeros(self.state_size(n_states, n_parameters), dtype=np.float64)
 
     def settings(self) -> dict[str, Any]:
         """The law's options as given (for tables, reports and JSON)."""

@@ -14,29 +14,19 @@ from typing import Any
 
 import numpy as np
 
-from .._typing import Float1D, Float2D
+from .._typing import Float1D
 from ..exceptions import ScenarioError
 from ..validation import describe
+from ._kernels import LawContext, gamma_phi, squared_norm
 from .base import AdaptiveLaw, require_nonnegative
 
 __all__ = ["DeadZone", "deadzone_update"]
 
 
-def deadzone_update(
-    theta_hat: Float1D,
-    phi: Float1D,
-    e: Float1D,
-    sigma: float,
-    gamma: Float2D,
-    params: Float1D,
-    out: Float1D,
-) -> None:
+def deadzone_update(ctx: LawContext, out: Float1D) -> None:
     """``out = mu(||e||) Gamma phi sigma``; ``params = [dead_zone, smooth (0 or 1)]``."""
-    p = phi.shape[0]
-    norm2 = 0.0
-    for i in range(e.shape[0]):
-        norm2 += e[i] * e[i]
-    norm = math.sqrt(norm2)
+    params = ctx.params
+    norm = math.sqrt(squared_norm(ctx.e))
     width = params[0]
     if params[1] == 0.0:
         scale = 0.0 if norm < width else 1.0
@@ -47,14 +37,10 @@ def deadzone_update(
     else:
         scale = norm / width - 1.0
     if scale == 0.0:
-        for i in range(p):
+        for i in range(out.shape[0]):
             out[i] = 0.0
         return
-    for i in range(p):
-        acc = 0.0
-        for j in range(p):
-            acc += gamma[i, j] * phi[j]
-        out[i] = acc * (sigma * scale)
+    gamma_phi(ctx.gamma, ctx.phi, ctx.sigma * scale, out)
 
 
 class DeadZone(AdaptiveLaw):

@@ -11,32 +11,19 @@ from typing import Any
 
 import numpy as np
 
-from .._typing import Float1D, Float2D
+from .._typing import Float1D
 from ..exceptions import ScenarioError
+from ._kernels import LawContext, gamma_phi, subtract_gamma_times
 from .base import AdaptiveLaw, require_nonnegative
 
 __all__ = ["EModification", "emod_update"]
 
 
-def emod_update(
-    theta_hat: Float1D,
-    phi: Float1D,
-    e: Float1D,
-    sigma: float,
-    gamma: Float2D,
-    params: Float1D,
-    out: Float1D,
-) -> None:
+def emod_update(ctx: LawContext, out: Float1D) -> None:
     """``out = Gamma (phi sigma - mu |sigma| thetahat)``, ``sigma = e^T P b``; ``params = [mu]``."""
-    p = phi.shape[0]
-    leak = params[0] * abs(sigma)
-    for i in range(p):
-        acc_phi = 0.0
-        acc_theta = 0.0
-        for j in range(p):
-            acc_phi += gamma[i, j] * phi[j]
-            acc_theta += gamma[i, j] * theta_hat[j]
-        out[i] = acc_phi * sigma - leak * acc_theta
+    sigma = ctx.sigma
+    gamma_phi(ctx.gamma, ctx.phi, sigma, out)
+    subtract_gamma_times(ctx.gamma, ctx.theta_hat, ctx.params[0] * abs(sigma), out)
 
 
 class EModification(AdaptiveLaw):

@@ -4,28 +4,16 @@ from __future__ import annotations
 
 from typing import Any
 
-from .._typing import Float1D, Float2D
+from .._typing import Float1D
+from ._kernels import LawContext, gamma_phi
 from .base import AdaptiveLaw
 
 __all__ = ["Gradient", "gradient_update"]
 
 
-def gradient_update(
-    theta_hat: Float1D,
-    phi: Float1D,
-    e: Float1D,
-    sigma: float,
-    gamma: Float2D,
-    params: Float1D,
-    out: Float1D,
-) -> None:
+def gradient_update(ctx: LawContext, out: Float1D) -> None:
     """``out = Gamma phi sigma`` with ``sigma = e^T P b``: cancels the Lyapunov cross term."""
-    p = phi.shape[0]
-    for i in range(p):
-        acc = 0.0
-        for j in range(p):
-            acc += gamma[i, j] * phi[j]
-        out[i] = acc * sigma
+    gamma_phi(ctx.gamma, ctx.phi, ctx.sigma, out)
 
 
 class Gradient(AdaptiveLaw):

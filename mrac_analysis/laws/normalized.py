@@ -11,32 +11,20 @@ from typing import Any
 
 import numpy as np
 
-from .._typing import Float1D, Float2D
+from .._typing import Float1D
+from ._kernels import LawContext, gamma_phi, squared_norm
 from .base import AdaptiveLaw, require_nonnegative, require_positive
 
 __all__ = ["Normalized", "normalized_update"]
 
 
-def normalized_update(
-    theta_hat: Float1D,
-    phi: Float1D,
-    e: Float1D,
-    sigma: float,
-    gamma: Float2D,
-    params: Float1D,
-    out: Float1D,
-) -> None:
+def normalized_update(ctx: LawContext, out: Float1D) -> None:
     """``out = Gamma phi sigma / m^2``; ``params = [m2_offset, m2_weight]``."""
-    p = phi.shape[0]
-    norm2 = 0.0
-    for i in range(p):
-        norm2 += phi[i] * phi[i]
-    m2 = params[0] + params[1] * norm2
-    for i in range(p):
-        acc = 0.0
-        for j in range(p):
-            acc += gamma[i, j] * phi[j]
-        out[i] = acc * sigma / m2
+    params = ctx.params
+    m2 = params[0] + params[1] * squared_norm(ctx.phi)
+    gamma_phi(ctx.gamma, ctx.phi, ctx.sigma, out)
+    for i in range(out.shape[0]):
+        out[i] /= m2
 
 
 class Normalized(AdaptiveLaw):

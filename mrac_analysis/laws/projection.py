@@ -28,9 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from .._typing import ArrayLike, Float1D, Float2D
+from .._typing import ArrayLike, Float1D
 from ..exceptions import ScenarioError
 from ..validation import describe
+from ._kernels import LawContext, gamma_phi, subtract_gamma_times
 from .base import AdaptiveLaw, require_positive
 
 __all__ = ["Projection", "projection_post_step", "projection_update"]
@@ -47,26 +48,15 @@ _SHRINK = 1.0 - 4.0 * 2.220446049250313e-16
 _MAX_SHRINK = 64
 
 
-def projection_update(
-    theta_hat: Float1D,
-    phi: Float1D,
-    e: Float1D,
-    sigma: float,
-    gamma: Float2D,
-    params: Float1D,
-    out: Float1D,
-) -> None:
+def projection_update(ctx: LawContext, out: Float1D) -> None:
     """Gradient direction ``Gamma phi sigma``, smoothly projected for ``method = "smooth"``.
 
     ``params`` is ``[kind, method, epsilon, bound]`` followed, for a box, by ``lower`` and
     ``upper`` (see :meth:`Projection.pack`).
     """
-    p = phi.shape[0]
-    for i in range(p):
-        acc = 0.0
-        for j in range(p):
-            acc += gamma[i, j] * phi[j]
-        out[i] = acc * sigma
+    theta_hat, gamma, params = ctx.theta_hat, ctx.gamma, ctx.params
+    p = theta_hat.shape[0]
+    gamma_phi(gamma, ctx.phi, ctx.sigma, out)
     if params[1] != _SMOOTH:
         return
     eps = params[2]
@@ -85,12 +75,7 @@ def projection_update(
         for i in range(p):
             for j in range(p):
                 weight += theta_hat[i] * gamma[i, j] * theta_hat[j]
-        scale = f * outward / weight
-        for i in range(p):
-            acc = 0.0
-            for j in range(p):
-                acc += gamma[i, j] * theta_hat[j]
-            out[i] -= scale * acc
+        subtract_gamma_times(gamma, theta_hat, f * outward / weight, out)
         return
     for i in range(p):
         lower = params[_HEADER + i]
@@ -102,8 +87,10 @@ def projection_update(
             out[i] *= 1.0 - f
 
 
-def projection_post_step(theta_hat: Float1D, params: Float1D) -> None:
-    """Exact Euclidean projection onto the ball, or clipping onto the box, in place."""
+def projection_post_step(ctx: LawContext) -> None:
+    """Exact Euclidean projection of ``ctx.theta_hat`` onto the ball, or clipping onto the box,
+    in place."""
+    theta_hat, params = ctx.theta_hat, ctx.params
     p = theta_hat.shape[0]
     if params[0] == _BALL:
         bound = params[3]

@@ -14,46 +14,31 @@ from typing import Any
 
 import numpy as np
 
-from .._typing import Float1D, Float2D
+from .._typing import Float1D
 from ..exceptions import ScenarioError
 from ..validation import describe
+from ._kernels import LawContext, gamma_phi, squared_norm, subtract_gamma_times
 from .base import AdaptiveLaw, require_nonnegative, require_positive
 
 __all__ = ["SigmaModification", "sigma_update"]
 
 
-def sigma_update(
-    theta_hat: Float1D,
-    phi: Float1D,
-    e: Float1D,
-    sigma: float,
-    gamma: Float2D,
-    params: Float1D,
-    out: Float1D,
-) -> None:
+def sigma_update(ctx: LawContext, out: Float1D) -> None:
     """``out = Gamma (phi sigma - s thetahat)``; ``params = [s, switching, M0]``.
 
     ``sigma`` is ``e^T P b``; the leakage coefficient is called ``s`` here to keep them apart.
     """
-    p = phi.shape[0]
+    params = ctx.params
     leak = params[0]
     if params[1] != 0.0:
         m0 = params[2]
-        norm2 = 0.0
-        for i in range(p):
-            norm2 += theta_hat[i] * theta_hat[i]
-        norm = math.sqrt(norm2)
+        norm = math.sqrt(squared_norm(ctx.theta_hat))
         if norm <= m0:
             leak = 0.0
         elif norm < 2.0 * m0:
             leak = params[0] * (norm / m0 - 1.0)
-    for i in range(p):
-        acc_phi = 0.0
-        acc_theta = 0.0
-        for j in range(p):
-            acc_phi += gamma[i, j] * phi[j]
-            acc_theta += gamma[i, j] * theta_hat[j]
-        out[i] = acc_phi * sigma - leak * acc_theta
+    gamma_phi(ctx.gamma, ctx.phi, ctx.sigma, out)
+    subtract_gamma_times(ctx.gamma, ctx.theta_hat, leak, out)
 
 
 class SigmaModification(AdaptiveLaw):

@@ -13,8 +13,11 @@ for single runs as well as Monte Carlo batches, and holds the lesson's equations
 * control (section 3): ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)``
 * plant: the declared equations, plus the scenario's unknown disturbances
 * reference model: ``xm_dot = Am xm + bm r`` (plus the hedge ``b (u - u_cmd)`` when hedging)
-* estimator (section 5): ``thetahat_dot = law(thetahat, phi, e, e^T P b)``; RK4 of the
-  augmented state (section 8) or a forward-Euler estimator at a sample period (section 8.1).
+* estimator (section 5): ``thetahat_dot = law(ctx)`` over the context
+  ``(t, x, r, u, e, e^T P b, phi, thetahat, law state, Gamma, options, step)``; RK4 of the
+  augmented state (section 8) or a forward-Euler estimator at a sample period (section 8.1);
+  the law's ``post_step(ctx)`` after each estimator step (its projection and the discrete
+  update of the law's own state, see ``laws._kernels``).
 
 Why it is shaped this way (speed at IEEE-exact results): numba reference-counts the arrays a
 function receives or creates, through runtime calls LLVM cannot remove, and a helper with
@@ -102,6 +105,14 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
     e = np.zeros(n)
     theta_hat = np.zeros(p)
     thdot = np.zeros(p)
+    # The law's context (laws._kernels.LawContext): the state the controller saw at the last
+    # sample and, for post_step after an RK4 step, that sample's error and regressor.
+    x_seen = np.zeros(n)
+    e_k = np.zeros(n)
+    phi_k = np.zeros(p)
+    state = np.zeros(law_state0.shape[0])
+    for i in range(state.shape[0]):
+        state[i] = law_state0[i]
     calls = np.zeros(N_CALLS)
     meas_calls = np.zeros(N_CALLS)
     # The command is reused when its time repeats bitwise (RK4 evaluates the midpoint twice,
@@ -147,15 +158,31 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             else:
                 u_cmd, sigma = controller(z, calls, z, Pb, kx, kr, r, phi, e)
             u = limit if u_cmd > limit else (-limit if u_cmd < -limit else u_cmd)
+            for i in range(n):
+                x_seen[i] = xmeas[i] if K_HAS_NOISE else z[i]
+            if not K_SAMPLED:
+                for i in range(n):
+                    e_k[i] = e[i]
+                for j in range(p):
+                    phi_k[j] = phi[j]
             if K_SAMPLED:
                 # Section 8.1 flowchart: error, regressor, estimator update, then the control.
                 if not (K_SAT_MODE == SAT_FREEZE and u != u_cmd):
                     for j in range(p):
                         theta_hat[j] = z[2 * n + j]
-                    law_update(theta_hat, phi, e, sigma, gamma, law_params, thdot)
+                    law_update(
+                        LawContext(
+                            t, x_seen, r, u, e, sigma, phi, theta_hat, state, gamma, law_params, ts
+                        ),
+                        thdot,
+                    )
                     for j in range(p):
                         theta_hat[j] += ts * thdot[j]
-                    law_post(theta_hat, law_params)
+                    law_post(
+                        LawContext(
+                            t, x_seen, r, u, e, sigma, phi, theta_hat, state, gamma, law_params, ts
+                        )
+                    )
                     for j in range(p):
                         z[2 * n + j] = theta_hat[j]
                     if K_HAS_NOISE:
@@ -258,7 +285,43 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             if not K_SAMPLED and not (K_SAT_MODE == SAT_FREEZE and u_stage != ucmd_stage):
                 for j in range(p):
                     theta_hat[j] = ztmp[2 * n + j]
-                law_update(theta_hat, phi, e, sigma_stage, gamma, law_params, thdot)
+                # x is the state the controller saw at this stage (never a slice: see above).
+                if K_HAS_NOISE:
+                    law_update(
+                        LawContext(
+                            ts_stage,
+                            xmeas,
+                            r_stage,
+                            u_stage,
+                            e,
+                            sigma_stage,
+                            phi,
+                            theta_hat,
+                            state,
+                            gamma,
+                            law_params,
+                            dt,
+                        ),
+                        thdot,
+                    )
+                else:
+                    law_update(
+                        LawContext(
+                            ts_stage,
+                            ztmp,
+                            r_stage,
+                            u_stage,
+                            e,
+                            sigma_stage,
+                            phi,
+                            theta_hat,
+                            state,
+                            gamma,
+                            law_params,
+                            dt,
+                        ),
+                        thdot,
+                    )
                 for j in range(p):
                     kd[2 * n + j] = thdot[j]
             else:
@@ -276,7 +339,12 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
         if not K_SAMPLED:
             for j in range(p):
                 theta_hat[j] = z[2 * n + j]
-            law_post(theta_hat, law_params)
+            # The law's step: the sample the RK4 step started from, the estimate after it.
+            law_post(
+                LawContext(
+                    t, x_seen, r, u, e_k, sigma, phi_k, theta_hat, state, gamma, law_params, dt
+                )
+            )
             for j in range(p):
                 z[2 * n + j] = theta_hat[j]
         bad = -1

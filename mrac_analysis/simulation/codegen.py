@@ -33,7 +33,7 @@ import sympy
 from .._version import __version__
 from ..expressions import to_numba_source
 from ..io import write_text_atomically
-from ..laws import LAWS
+from ..laws import LAWS, _kernels
 from .signature import constant_lines, kernel_text
 
 __all__ = [
@@ -262,19 +262,23 @@ def kernel_module_source(
         cls = LAWS[law]
     except KeyError:
         raise ValueError(f"unknown adaptive law {law!r}; registered: {_law_names()}") from None
-    lines = [f"# adaptive law: {law}"]
+    lines = [
+        f"# adaptive law: {law}",
+        f"from {_kernels.__name__} import LawContext, jit_law_function",
+    ]
     for role, fn in (("update", cls.update), ("post", cls.post_step)):
         lines.append(f"from {fn.__module__} import {fn.__name__} as _law_{role}_py")
     # The update runs at every RK4 stage; inlined at numba level it costs no call (LLVM leaves
-    # a function with loops out of line), which is worth ~0.3 ms of a 2 ms lesson run.
-    lines.append(f'law_update = njit({_OPTIONS}, inline="always")(_law_update_py)')
-    lines.append(f"law_post = njit({_OPTIONS})(_law_post_py)")
+    # a function with loops out of line), which is worth ~0.3 ms of a 2 ms lesson run; both
+    # functions are inlined so the context's arrays are never reference-counted across a call.
+    lines.append("law_update = jit_law_function(_law_update_py)")
+    lines.append("law_post = jit_law_function(_law_post_py)")
     lines += structure.lines()
     lines += constant_lines()
     body = kernel_text(_BODY.read_text(encoding="utf-8"))
     text = source.text + "\n".join(lines) + "\n\n" + body
     # numba freezes a law module's constants into the machine code, so the whole modules count.
-    modules = sorted({cls.update.__module__, cls.post_step.__module__})
+    modules = sorted({cls.update.__module__, cls.post_step.__module__, _kernels.__name__})
     law_sources = "".join(inspect.getsource(sys.modules[name]) for name in modules)
     return KernelSource(text=text, digest=_digest(text + law_sources), law=law, structure=structure)
 

@@ -79,5 +79,6 @@ def edited_inputs(
         theta=theta,
         gamma=own_array(gamma),
         law_params=np.ascontiguousarray(law.pack(p), dtype=np.float64),
+        law_state0=own_array(law.initial_state(n, p)),
         limit=float(limit),
     )

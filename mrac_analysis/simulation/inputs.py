@@ -55,6 +55,7 @@ class KernelInputs:
     Pb: Float1D
     gamma: Float2D
     law_params: Float1D
+    law_state0: Float1D
     limit: float
     saturation: int
     noise: Float2D
@@ -89,6 +90,7 @@ class BatchInputs:
     Pb: Float2D
     gamma: Float3D
     law_params: Float2D
+    law_state0: Float2D
     limit: Float1D
     saturation: int
     noise: Float2D
@@ -211,7 +213,11 @@ def _check_one(
 
 
 def check_inputs(
-    kernel: ModuleType, inputs: KernelInputs | BatchInputs, *, law_params_size: int | None = None
+    kernel: ModuleType,
+    inputs: KernelInputs | BatchInputs,
+    *,
+    law_params_size: int | None = None,
+    law_state_size: int | None = None,
 ) -> None:
     """The one check between Python and the compiled kernel, for single runs and batches.
 
@@ -221,7 +227,8 @@ def check_inputs(
     ``N_STATES`` and ``N_PARAMS``: shape, dtype float64, C order, finite entries; the scalars
     for type and range; the structure for what was compiled in (:func:`check_structure`).
     ``law_params_size`` (the design's packed law options, where the caller knows the design)
-    fixes the length of ``law_params``.
+    fixes the length of ``law_params``, ``law_state_size`` (the law's
+    :meth:`~mrac_analysis.laws.AdaptiveLaw.state_size`) that of ``law_state0``.
 
     Raises
     ------
@@ -237,8 +244,10 @@ def check_inputs(
     if batch:
         lead = (int(np.shape(inputs.z0)[0]) if np.ndim(inputs.z0) else -1,)
     params = np.shape(inputs.law_params)[-1:] if law_params_size is None else (law_params_size,)
+    state = np.shape(inputs.law_state0)[-1:] if law_state_size is None else (law_state_size,)
     rows = int(inputs.n_steps) + 1 if inputs.has_noise else int(np.shape(inputs.noise)[0] or 1)
-    sizes = {"n": (n,), "p": (p,), "m": (2 * n + p,), "params": tuple(params), "rows": (rows,)}
+    sizes = {"n": (n,), "p": (p,), "m": (2 * n + p,), "params": tuple(params)}
+    sizes.update(state=tuple(state), rows=(rows,))
     for arg in BATCH_ARGS if batch else KERNEL_ARGS:
         _check_one(arg, getattr(inputs, arg.name), lead if arg.per_run else (), sizes)
 
@@ -264,7 +273,7 @@ def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInpu
 
     The arrays are the kernel's own writable copies (see :func:`check_inputs`)."""
     plant = design.plant
-    p = plant.n_parameters
+    n, p = plant.n_states, plant.n_parameters
     settings = design.simulation
     noise, has_noise = _noise(design)
     z0 = np.concatenate(
@@ -287,6 +296,7 @@ def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInpu
         Pb=np.ascontiguousarray(P @ plant.b, dtype=np.float64),
         gamma=own_array(design.gamma),
         law_params=np.ascontiguousarray(design.law.pack(p), dtype=np.float64),
+        law_state0=own_array(design.law.initial_state(n, p)),
         limit=float(np.inf if design.actuator.limit is None else design.actuator.limit),
         saturation=SATURATION[design.actuator.mode],
         noise=noise,

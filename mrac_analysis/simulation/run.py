@@ -93,16 +93,25 @@ def run_raw(design: Design, inputs: KernelInputs | None = None) -> RawRun:
     args = kernel_inputs(design) if inputs is None else inputs
     if args.law != design.law.name:
         raise ValueError(f"inputs are for law {args.law!r}, the design uses {design.law.name!r}")
-    size = int(design.law.pack(design.plant.n_parameters).shape[0])
-    return run_kernel(kernel_for(design), args, law_params_size=size)
+    n, p = design.plant.n_states, design.plant.n_parameters
+    return run_kernel(
+        kernel_for(design),
+        args,
+        law_params_size=int(design.law.pack(p).shape[0]),
+        law_state_size=int(design.law.state_size(n, p)),
+    )
 
 
 def run_kernel(
-    kernel: ModuleType, args: KernelInputs, *, law_params_size: int | None = None
+    kernel: ModuleType,
+    args: KernelInputs,
+    *,
+    law_params_size: int | None = None,
+    law_state_size: int | None = None,
 ) -> RawRun:
     """Call ``kernel.run`` with ``args`` (checked by :func:`check_inputs`) into freshly
     allocated record buffers."""
-    check_inputs(kernel, args, law_params_size=law_params_size)
+    check_inputs(kernel, args, law_params_size=law_params_size, law_state_size=law_state_size)
     n_rec = recorded_samples(args.n_steps, args.record_every)
     m = args.z0.shape[0]
     rec_t = np.empty(n_rec)

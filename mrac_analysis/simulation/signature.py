@@ -99,6 +99,7 @@ KERNEL_ARGS: tuple[KernelArg, ...] = (
     KernelArg("Pb", "array", ("n",), per_run=True),
     KernelArg("gamma", "array", ("p", "p"), per_run=True),
     KernelArg("law_params", "array", ("params",), per_run=True),
+    KernelArg("law_state0", "array", ("state",), per_run=True),
     KernelArg("limit", "real", per_run=True, positive=True, infinite=True),
     KernelArg("saturation", "code"),
     KernelArg("noise", "array", ("rows", "n")),
