@@ -1,7 +1,9 @@
 """The Lyapunov matrix ``P`` of ``Am^T P + P Am = -Q`` (lesson section 5, problem 4), verified.
 
-``P`` comes from ``control.lyap`` (which solves ``A X + X A^T + Q = 0``, so the lesson's ``P`` is
-``lyap(Am.T, Q)``), and is re-checked by its residual, symmetry and eigenvalues. When ``Am`` and
+``P`` is the one the simulation uses, :func:`mrac_analysis.lyapunov_equation.lyapunov_matrix`
+(scipy), and is checked here by its residual, symmetry and eigenvalues, and against
+``control.lyap`` (which solves ``A X + X A^T + Q = 0``, so the lesson's ``P`` is
+``lyap(Am.T, Q)``) as an independent cross-check. When ``Am`` and
 ``Q`` are rational the exact rational ``P`` is also solved in exact arithmetic and checked to
 satisfy the equation exactly.
 """
@@ -17,6 +19,7 @@ import sympy
 
 from .._typing import ArrayLike, Float1D, Float2D
 from ..exceptions import CertificateError
+from ..lyapunov_equation import lyapunov_matrix_and_asymmetry
 from ..validation import as_positive_definite
 from .base import Certificate
 
@@ -143,7 +146,8 @@ def _exact_check(Am: Float2D, Q: Float2D, P: tuple[tuple[Fraction, ...], ...]) -
 def lyapunov_certificate(
     Am: ArrayLike, Q: ArrayLike, *, notes: tuple[str, ...] = (), exact: bool = True
 ) -> LyapunovCertificate:
-    """Solve and verify ``Am^T P + P Am = -Q`` with ``control.lyap``.
+    """Solve ``Am^T P + P Am = -Q`` as the simulation does (:func:`lyapunov_matrix`) and verify
+    it, with ``control.lyap`` as a cross-check.
 
     Parameters
     ----------
@@ -170,7 +174,7 @@ def lyapunov_certificate(
         If ``Q`` is not symmetric (beyond rounding) or not positive definite; the message names
         ``Q`` and its smallest eigenvalue.
     CertificateError
-        If the shapes do not fit or ``control.lyap`` fails.
+        If the shapes do not fit or a solver fails.
     """
     import control  # lazy: about a second to import
 
@@ -187,16 +191,15 @@ def lyapunov_certificate(
     if note:
         all_notes.append(note + " before control.lyap")
     try:
-        P = np.asarray(control.lyap(A.T, Qm), dtype=float)
-    except Exception as exc:  # control raises several types (ValueError, LinAlgError, ...)
+        P, asymmetry = lyapunov_matrix_and_asymmetry(A, Qm)  # the simulation's P, bit for bit
+        P_control = np.asarray(control.lyap(A.T, Qm), dtype=float)
+    except Exception as exc:  # scipy and control raise several types (ValueError, LinAlgError)
         raise CertificateError(
-            f"lyapunov: control.lyap failed for Am = {A.tolist()}: {exc}"
+            f"lyapunov: the Lyapunov solve failed for Am = {A.tolist()}: {exc}"
         ) from exc
-    asymmetry = float(np.abs(P - P.T).max())
-    P = 0.5 * (P + P.T)
     residual_matrix = A.T @ P + P @ A + Qm
     residual = float(np.linalg.norm(residual_matrix)) / max(float(np.linalg.norm(Qm)), 1e-300)
-    eigenvalues = np.linalg.eigvalsh(P)
+    eigenvalues = np.asarray(np.linalg.eigvalsh(P), dtype=np.float64)
     n = A.shape[0]
     eps = float(np.finfo(float).eps)
     norm_p = float(np.abs(eigenvalues).max())
@@ -240,12 +243,18 @@ def lyapunov_certificate(
             f"P is ill-conditioned (cond {condition:.2e}); its smallest eigenvalue "
             "is near numerical resolution"
         )
+    # The cross-check: python-control's solver (SB03MD with slycot) must find the same P.
+    disagreement = float(np.abs(0.5 * (P_control + P_control.T) - P).max())
+    agrees = disagreement <= 1e-9 * max(norm_p, 1.0)
+    if not agrees:
+        all_notes.append(f"control.lyap's P differs from this P by {disagreement:.2e}")
     verified = (
         hurwitz
         and stability_margin > eig_resolution
         and residual < 1e-9
         and margin > 0
         and asymmetry <= 1e-9 * max(norm_p, 1)
+        and agrees
     )
     P_exact = exact_lyapunov(A, Qm) if exact else None
     exact_ok = _exact_check(A, Qm, P_exact) if P_exact is not None else None
@@ -258,11 +267,11 @@ def lyapunov_certificate(
             verified = False
     return LyapunovCertificate(
         verified=bool(verified),
-        checked="Am^T P + P Am + Q = 0 with P = P^T > 0 (control.lyap, re-checked in numpy"
+        checked="Am^T P + P Am + Q = 0 with P = P^T > 0 (re-checked in numpy, control.lyap agrees"
         + (", exact rational solve" if P_exact is not None else "")
         + ")",
         margin=margin,
-        method="control.lyap(Am.T, Q)",
+        method="lyapunov_matrix(Am, Q) (scipy), cross-checked with control.lyap(Am.T, Q)",
         notes=tuple(all_notes),
         P=P,
         P_exact=P_exact,

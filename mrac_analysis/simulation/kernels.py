@@ -8,10 +8,9 @@ import weakref
 from types import ModuleType
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from .._typing import Float2D
 from ..design import Design
+from ..lyapunov_equation import lyapunov_matrix
 from .codegen import KernelSource, KernelStructure, kernel_module_source, load_kernel
 from .signature import METHODS, SATURATION
 
@@ -32,24 +31,15 @@ _LOCK = threading.Lock()
 
 
 def kernel_lyapunov_matrix(design: Design) -> Float2D:
-    """``P`` of ``Am^T P + P Am = -Q`` for the kernel's ``sigma = e^T P b``, without ``control``.
-
-    ``control.lyap`` (which the Lyapunov certificate, :attr:`Design.lyapunov`, keeps using) takes
-    about a second to import, more than a whole simulation. Without slycot it is
-    ``scipy.linalg.solve_continuous_lyapunov(Am^T, -Q)``; this calls that directly and
-    symmetrises as the certificate does, so the matrices are bit-identical (with slycot
-    installed they may differ at rounding level). The certificate still verifies ``P``.
+    """The kernel's ``P`` for ``sigma = e^T P b``: the design's ``Am`` and ``Q`` solved by
+    :func:`~mrac_analysis.lyapunov_equation.lyapunov_matrix` (the very ``P`` the Lyapunov
+    certificate checks), read-only and computed once per design, without importing ``control``.
     """
     with _LOCK:
         cached = _P_CACHE.get(design)
     if cached is not None:
         return cached
-    from scipy.linalg import solve_continuous_lyapunov
-
-    Am = np.asarray(design.reference.Am, dtype=float)
-    Q = np.asarray(design.Q, dtype=float)
-    P = np.asarray(solve_continuous_lyapunov(np.array(Am.T, ndmin=2), -Q), dtype=float)
-    P = 0.5 * (P + P.T)
+    P = lyapunov_matrix(design.reference.Am, design.Q)
     P.setflags(write=False)
     with _LOCK:
         _P_CACHE[design] = P
