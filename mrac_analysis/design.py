@@ -12,7 +12,7 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 import sympy
@@ -21,14 +21,11 @@ from ._typing import Float1D, Float2D
 from .exceptions import ScenarioError
 from .laws import AdaptiveLaw
 from .limits import Limits, recorded_samples
+from .lyapunov_equation import lyapunov_matrix
 from .reference import IdealGains, ReferenceModel
 from .stepsize import check_reference_step
 from .structure import MatchedPlant, exact_number
 from .validation import as_matrix, as_number, as_positive_definite, as_vector
-
-if TYPE_CHECKING:
-    from .certificates.lyapunov import LyapunovCertificate
-    from .simulation.codegen import KernelSource
 
 __all__ = ["Actuator", "Design", "Noise", "SimulationSettings", "Uncertainty", "frozen_array"]
 
@@ -258,37 +255,14 @@ class Design:
         return hashlib.sha256(text.encode()).hexdigest()
 
     @cached_property
-    def lyapunov(self) -> LyapunovCertificate:
-        """The Lyapunov certificate ``Am^T P + P Am = -Q`` (computed once)."""
-        from .certificates.lyapunov import lyapunov_certificate
-
-        return lyapunov_certificate(self.reference.Am, self.Q, notes=self.notes)
-
-    @property
     def P(self) -> Float2D:
-        """The Lyapunov matrix ``P`` of :attr:`lyapunov`."""
-        return self.lyapunov.P
-
-    @cached_property
-    def kernel_source(self) -> KernelSource:
-        """Generated numba source of this design's closed loop."""
-        from .simulation.codegen import generate_source
-
-        plant = self.plant
-        unmatched = self.uncertainty.unmatched or tuple(sympy.S.Zero for _ in plant.states)
-        return generate_source(
-            plant.states,
-            plant.input,
-            plant.parameters,
-            TIME,
-            plant.equations,
-            plant.regressor,
-            plant.h,
-            self.reference.command,
-            plant.b.tolist(),
-            self.uncertainty.matched,
-            unmatched,
-        )
+        """The Lyapunov matrix ``P`` of ``Am^T P + P Am = -Q``
+        (:func:`~mrac_analysis.lyapunov_equation.lyapunov_matrix`, read-only): the ``P`` the
+        simulation runs with and the Lyapunov certificate verifies
+        (:func:`mrac_analysis.lyapunov_certificate`)."""
+        P = lyapunov_matrix(self.reference.Am, self.Q)
+        P.setflags(write=False)
+        return P
 
     def control_law_terms(self) -> tuple[sympy.Expr, ...]:
         """The terms of ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` in the lesson's order

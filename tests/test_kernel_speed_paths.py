@@ -201,7 +201,9 @@ def test_fast_edit_checks_the_projection_set(lesson):
 
 
 def test_shared_calls_keep_the_generated_model_exact(lesson):
-    text = lesson.kernel_source.text
+    from mrac_analysis.simulation.codegen import model_source
+
+    text = model_source(lesson).text
     assert "calls[0] = math.sin(x[0])" in text
     assert "out[1] = u + theta[0]*calls[0] + theta[1]*x[0]*x[1]" in text
     assert "out[0] = calls[0]" in text

@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from mrac_analysis.certificates.lyapunov import lyapunov_certificate
+from mrac_analysis.certificates import lyapunov_certificate
 from mrac_analysis.lyapunov_equation import lyapunov_matrix, lyapunov_matrix_and_asymmetry
 from mrac_analysis.simulation.kernels import kernel_lyapunov_matrix
 
@@ -47,9 +47,9 @@ def test_random_hurwitz_residual_symmetry_definiteness(seed: int) -> None:
 
 def test_the_certificate_checks_the_simulations_P(lesson) -> None:
     P = lyapunov_matrix(lesson.reference.Am, lesson.Q)
-    np.testing.assert_array_equal(lesson.lyapunov.P, P)
+    np.testing.assert_array_equal(lyapunov_certificate(lesson).P, P)
     np.testing.assert_array_equal(kernel_lyapunov_matrix(lesson), P)
-    assert lesson.lyapunov.verified
+    assert lyapunov_certificate(lesson).verified
 
 
 def test_a_disagreeing_control_lyap_fails_the_certificate(monkeypatch) -> None:

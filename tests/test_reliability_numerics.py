@@ -195,16 +195,16 @@ def test_a_pickled_design_stays_read_only(lesson):
 
 def test_a_replaced_design_does_not_share_the_callers_array_or_stale_caches(lesson):
     mine = np.diag([2.0, 1.0])
-    first = lesson.lyapunov  # cached on lesson
+    first = ma.lyapunov_certificate(lesson)  # cached per design
     other = dataclasses.replace(lesson, Q=mine)
     mine[0, 0] = -1.0  # the caller's array is theirs; the design kept a copy
     assert other.Q[0, 0] == 2.0
     # Q = diag(2, 1): Am^T P + P Am = -Q solved by hand: P = [[7/4, 1/4], [1/4, 1/4]].
-    assert other.lyapunov.P_exact == (
+    assert ma.lyapunov_certificate(other).P_exact == (
         (Fraction(7, 4), Fraction(1, 4)),
         (Fraction(1, 4), Fraction(1, 4)),
     )
-    assert lesson.lyapunov is first
+    assert ma.lyapunov_certificate(lesson) is first
     assert first.P_exact[0][0] == Fraction(29, 24)
 
 

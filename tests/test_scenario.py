@@ -141,7 +141,7 @@ def test_rounding_level_asymmetric_gamma_is_accepted_and_noted(lesson):
     design = ma.load_scenario(doc)
     assert np.array_equal(design.gamma, design.gamma.T)
     assert any("symmetrised" in n for n in design.notes)
-    assert any("symmetrised" in n for n in design.lyapunov.notes)
+    assert any("symmetrised" in n for n in ma.lyapunov_certificate(design).notes)
 
 
 def test_errors_from_files_name_the_file(tmp_path):

@@ -13,7 +13,7 @@ from .bundle import CertificateSet, certify
 from .decrease import DecreaseCertificate, decrease_certificate
 from .excitation import ExcitationCertificate, excitation_certificate, gram_windows, scan_windows
 from .lmi import LMICertificate, check_lmi, lmi_certificate
-from .lyapunov import LyapunovCertificate, exact_lyapunov
+from .lyapunov import LyapunovCertificate, design_lyapunov, exact_lyapunov
 from .lyapunov import lyapunov_certificate as _lyapunov_from_matrices
 
 if TYPE_CHECKING:
@@ -49,7 +49,7 @@ def lyapunov_certificate(design_or_Am: Design | Any, Q: Any = None) -> LyapunovC
     if isinstance(design_or_Am, Design):
         if Q is not None:
             raise TypeError("lyapunov_certificate(design) takes no Q: the design has one")
-        return design_or_Am.lyapunov
+        return design_lyapunov(design_or_Am)
     if Q is None:
         raise TypeError("lyapunov_certificate(Am, Q): Q is required with a matrix Am")
     return _lyapunov_from_matrices(design_or_Am, Q)

@@ -15,7 +15,7 @@ from .base import to_jsonable
 from .decrease import DecreaseCertificate, decrease_certificate
 from .excitation import ExcitationCertificate, excitation_certificate
 from .lmi import LMICertificate, lmi_certificate
-from .lyapunov import LyapunovCertificate
+from .lyapunov import LyapunovCertificate, design_lyapunov
 
 if TYPE_CHECKING:
     from ..design import Design
@@ -208,7 +208,7 @@ def certify(
     decrease = decrease_certificate(run.t, run.V, run.e, design.Q)
     return CertificateSet(
         design=design,
-        lyapunov=design.lyapunov,
+        lyapunov=design_lyapunov(design),
         lmi=lmi_certificate(design.reference.Am, solver=solver),
         excitation=excitation,
         decrease=decrease,

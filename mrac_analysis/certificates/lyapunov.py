@@ -10,9 +10,11 @@ satisfy the equation exactly.
 
 from __future__ import annotations
 
+import threading
+import weakref
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import sympy
@@ -23,12 +25,17 @@ from ..lyapunov_equation import lyapunov_matrix_and_asymmetry
 from ..validation import as_positive_definite
 from .base import Certificate
 
-__all__ = ["LyapunovCertificate", "exact_lyapunov", "lyapunov_certificate"]
+if TYPE_CHECKING:
+    from ..design import Design
+
+__all__ = ["LyapunovCertificate", "design_lyapunov", "exact_lyapunov", "lyapunov_certificate"]
 
 # Above this order the exact solve (n(n+1)/2 rational unknowns) is skipped.
 EXACT_MAX_ORDER = 8
 # Rationals with denominators up to this are treated as exact decimal data (0.1 -> 1/10).
 _MAX_DENOMINATOR = 10**6
+_BY_DESIGN: weakref.WeakKeyDictionary[Design, LyapunovCertificate] = weakref.WeakKeyDictionary()
+_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -281,3 +288,15 @@ def lyapunov_certificate(
         exact_verified=exact_ok,
         condition_number=condition,
     )
+
+
+def design_lyapunov(design: Design) -> LyapunovCertificate:
+    """The Lyapunov certificate of ``design``'s ``Am`` and ``Q`` with its notes, computed once
+    per design (its ``P`` is :attr:`Design.P`, bit for bit)."""
+    with _LOCK:
+        cached = _BY_DESIGN.get(design)
+    if cached is not None:
+        return cached
+    certificate = lyapunov_certificate(design.reference.Am, design.Q, notes=design.notes)
+    with _LOCK:
+        return _BY_DESIGN.setdefault(design, certificate)

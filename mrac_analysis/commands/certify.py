@@ -84,21 +84,23 @@ def _without_run(design: Design, args: argparse.Namespace, error: NonFiniteSimul
     A badly conditioned reference model (a huge ``P``) is exactly the design whose run diverges,
     and its Lyapunov and LMI certificates are what explain why.
     """
-    from ..certificates import lmi_certificate, to_jsonable
+    from ..certificates import lmi_certificate, lyapunov_certificate, to_jsonable
+
+    lyapunov = lyapunov_certificate(design)
 
     lmi = lmi_certificate(design.reference.Am, solver=args.solver)
     if args.json:
         document = {
             "scenario": design.name,
             "scenario_hash": design.scenario_hash,
-            "lyapunov": design.lyapunov.to_dict(),
+            "lyapunov": lyapunov.to_dict(),
             "lmi": lmi.to_dict(),
             "simulation_error": {"message": str(error), "time": error.time, "signal": error.signal},
-            "stability_verified": design.lyapunov.verified and lmi.verified,
+            "stability_verified": lyapunov.verified and lmi.verified,
         }
         print(json.dumps(to_jsonable(document), indent=2, allow_nan=False))
     else:
-        print("\n\n".join([design.summary(), str(design.lyapunov), str(lmi)]))
+        print("\n\n".join([design.summary(), str(lyapunov), str(lmi)]))
     print(
         f"mrac-analysis: error: {error} (no excitation or decrease certificate without a finite "
         "run)",

@@ -23,10 +23,12 @@ import inspect
 import os
 import sys
 import threading
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from typing import TYPE_CHECKING
 
 import sympy
 
@@ -36,6 +38,9 @@ from ..io import write_text_atomically
 from ..laws import LAWS, _kernels
 from .signature import constant_lines, kernel_text
 
+if TYPE_CHECKING:
+    from ..design import Design
+
 __all__ = [
     "KernelSource",
     "KernelStructure",
@@ -44,11 +49,13 @@ __all__ = [
     "kernel_module_source",
     "kernel_path",
     "load_kernel",
+    "model_source",
 ]
 
 _BODY = Path(__file__).with_name("_kernel_body.py")
 _LOADED: dict[str, ModuleType] = {}
 _LOCK = threading.Lock()
+_MODELS: weakref.WeakKeyDictionary[Design, KernelSource] = weakref.WeakKeyDictionary()
 # Every kernel function is compiled with these options; no fastmath (results stay IEEE-exact,
 # and the printed sign() relies on IEEE evaluation order).
 _OPTIONS = 'error_model="numpy"'
@@ -236,6 +243,33 @@ def generate_source(
     parts.append(_function("command", "t", [f"return {src(command)}"]))
     text = "\n".join(parts) + "\n"
     return KernelSource(text=text, digest=_digest(text))
+
+
+def model_source(design: Design) -> KernelSource:
+    """The model functions of ``design``'s closed loop (:func:`generate_source` of its plant,
+    command and disturbances), generated once per design."""
+    with _LOCK:
+        cached = _MODELS.get(design)
+    if cached is not None:
+        return cached
+    plant = design.plant
+    unmatched = design.uncertainty.unmatched or tuple(sympy.S.Zero for _ in plant.states)
+    source = generate_source(
+        plant.states,
+        plant.input,
+        plant.parameters,
+        design.time_symbol,
+        plant.equations,
+        plant.regressor,
+        plant.h,
+        design.reference.command,
+        plant.b.tolist(),
+        design.uncertainty.matched,
+        unmatched,
+    )
+    with _LOCK:
+        _MODELS[design] = source
+    return source
 
 
 def kernel_module_source(

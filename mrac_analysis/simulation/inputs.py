@@ -21,10 +21,18 @@ import numpy.typing as npt
 from .._typing import Float1D, Float2D
 from ..design import Design
 from ..exceptions import ScenarioError
-from .kernels import check_structure, kernel_lyapunov_matrix
+from .codegen import KernelStructure
+from .kernels import kernel_lyapunov_matrix
 from .signature import BATCH_ARGS, KERNEL_ARGS, METHODS, SATURATION, KernelArg, check_fields
 
-__all__ = ["BatchInputs", "KernelInputs", "check_inputs", "kernel_inputs", "own_array"]
+__all__ = [
+    "BatchInputs",
+    "KernelInputs",
+    "check_inputs",
+    "check_structure",
+    "kernel_inputs",
+    "own_array",
+]
 
 Float3D = npt.NDArray[np.float64]
 
@@ -156,6 +164,24 @@ class BatchInputs:
 
 check_fields(KernelInputs, KERNEL_ARGS, extra=("law",))
 check_fields(BatchInputs, BATCH_ARGS, extra=("law",))
+
+
+def _inputs_structure(inputs: KernelInputs | BatchInputs) -> KernelStructure:
+    return KernelStructure(
+        sampled=inputs.method == METHODS["sampled"],
+        saturation=int(inputs.saturation),
+        has_noise=bool(inputs.has_noise),
+    )
+
+
+def check_structure(kernel: ModuleType, inputs: KernelInputs | BatchInputs) -> None:
+    """Raise ValueError unless ``inputs`` have the structure compiled into ``kernel``."""
+    compiled = KernelStructure(
+        sampled=kernel.K_SAMPLED, saturation=kernel.K_SAT_MODE, has_noise=kernel.K_HAS_NOISE
+    )
+    given = _inputs_structure(inputs)
+    if given != compiled:
+        raise ValueError(f"inputs have {given}, the kernel was compiled for {compiled}")
 
 
 def _check_array(name: str, value: Any, shape: tuple[int, ...], *, limit: bool = False) -> None:

@@ -29,9 +29,8 @@ from ..limits import recorded_samples
 from ..stepsize import adaptation_messages, check_adaptation_step, check_modes
 from .batch import BatchRun, batch_metrics, batch_status, run_batch
 from .edits import edited_inputs
-from .inputs import BatchInputs, KernelInputs, check_inputs, kernel_inputs
+from .inputs import BatchInputs, KernelInputs, check_inputs, check_structure, kernel_inputs
 from .kernels import (
-    check_structure,
     kernel_for,
     kernel_lyapunov_matrix,
     kernel_source_for,
