@@ -6,9 +6,10 @@ that first defines the model functions generated from the symbolic plant (``mode
 ``plant_rhs`` with the disturbances, ``regressor`` returning the known term ``h``, and
 ``command``), binds the design's adaptive law as ``law_update`` / ``law_post``, sets
 ``N_STATES``, ``N_PARAMS`` and ``N_CALLS``, and then appends this text; numba compiles the
-entry points (``run``, ``run_batch``, ``run_many``, ``regressor_samples``) with
-``cache=True``. The closed loop (:func:`run`) is written exactly once, for every scenario and
-for single runs as well as Monte Carlo batches, and holds the lesson's equations:
+entry points (``run`` here; ``run_batch``, ``run_many``, ``regressor_samples`` in
+``_kernel_entries.py``, appended after this text) with ``cache=True``. The closed loop
+(:func:`run`) is written exactly once, for every scenario and for single runs as well as Monte
+Carlo batches, and holds the lesson's equations:
 
 * control (section 3): ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)``
 * plant: the declared equations, plus the scenario's unknown disturbances
@@ -367,51 +368,3 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
     metrics[M_FIT_TT] = fit_tt
     metrics[M_FIT_TY] = fit_ty
     return n_rec
-
-
-@njit(error_model="numpy")
-def batch_member(j, BATCH_INPUTS, final, metrics, status):
-    """Run ``j`` of a batch: row ``j`` of every per-run array is its input.
-
-    The record keeps only the first and the last sample (``record_every = n_steps``); the last
-    becomes ``final[j]``, or NaN when the run went non-finite.
-    """
-    m = z0.shape[1]
-    rec_t = np.zeros(2)
-    rec_z = np.zeros((2, m))
-    rec_aux = np.zeros((2, N_AUX))
-    count = run(MEMBER_ARGUMENTS, rec_t, rec_z, rec_aux, metrics[j], status[j])
-    for i in range(m):
-        final[j, i] = rec_z[count - 1, i] if status[j, 0] < 0 else np.nan
-
-
-@njit(cache=True, parallel=True, error_model="numpy")
-def run_batch(BATCH_INPUTS, final, metrics, status):
-    """Independent unrecorded runs on numba's threads (Monte Carlo); see :func:`batch_member`.
-
-    ``final[j]`` receives the last state (NaN for a run that went non-finite), ``metrics[j]``
-    and ``status[j]`` as in :func:`run`. Every run is the same computation as a single
-    :func:`run`, so its numbers depend neither on the batching nor on the number of threads.
-    """
-    for j in prange(z0.shape[0]):
-        batch_member(j, BATCH_INPUTS, final, metrics, status)
-
-
-@njit(cache=True, error_model="numpy")
-def run_many(BATCH_INPUTS, final, metrics, status):
-    """:func:`run_batch` on the calling thread only (for callers that are themselves parallel,
-    such as Dask worker threads: no threading layer is involved)."""
-    for j in range(z0.shape[0]):
-        batch_member(j, BATCH_INPUTS, final, metrics, status)
-
-
-@njit(cache=True, error_model="numpy")
-def regressor_samples(X, out):
-    """``phi(x_k)`` for each row of ``X`` (for excitation certificates and plots)."""
-    row = np.zeros(N_PARAMS)
-    calls = np.zeros(N_CALLS)
-    for k in range(X.shape[0]):
-        model_calls(X[k], calls)
-        regressor(X[k], calls, row)
-        for j in range(N_PARAMS):
-            out[k, j] = row[j]

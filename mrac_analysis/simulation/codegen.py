@@ -52,7 +52,8 @@ __all__ = [
     "model_source",
 ]
 
-_BODY = Path(__file__).with_name("_kernel_body.py")
+# The kernel's fixed text: the closed loop, then the batch and sample entry points.
+_BODY = tuple(Path(__file__).with_name(name) for name in ("_kernel_body.py", "_kernel_entries.py"))
 _LOADED: dict[str, ModuleType] = {}
 _LOCK = threading.Lock()
 _MODELS: weakref.WeakKeyDictionary[Design, KernelSource] = weakref.WeakKeyDictionary()
@@ -309,7 +310,7 @@ def kernel_module_source(
     lines.append("law_post = jit_law_function(_law_post_py)")
     lines += structure.lines()
     lines += constant_lines()
-    body = kernel_text(_BODY.read_text(encoding="utf-8"))
+    body = kernel_text("\n\n".join(path.read_text(encoding="utf-8") for path in _BODY))
     text = source.text + "\n".join(lines) + "\n\n" + body
     # numba freezes a law module's constants into the machine code, so the whole modules count.
     modules = sorted({cls.update.__module__, cls.post_step.__module__, _kernels.__name__})

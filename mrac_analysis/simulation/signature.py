@@ -6,7 +6,7 @@ all runs, or only in a single run). From this one list
 
 * :mod:`.codegen` prints the signatures and calls of ``run``, ``batch_member``, ``run_batch``
   and ``run_many`` into the generated module (the markers ``RUN_INPUTS``, ``BATCH_INPUTS`` and
-  ``MEMBER_ARGUMENTS`` of ``_kernel_body.py``),
+  ``MEMBER_ARGUMENTS`` of ``_kernel_body.py`` and ``_kernel_entries.py``),
 * :class:`~mrac_analysis.simulation.inputs.KernelInputs` and
   :class:`~mrac_analysis.simulation.inputs.BatchInputs` take their ``arguments()`` (their
   fields are checked against it at import), the batch is stacked and sliced,
@@ -139,7 +139,7 @@ METRICS = (
 )
 """Entries of the metrics vector ``run`` accumulates (``M_PEAK_E``, ...; see ``metrics``)."""
 
-# The markers of _kernel_body.py that codegen replaces with argument lists.
+# The markers of the kernel's fixed text that codegen replaces with argument lists.
 _MARKERS = ("RUN_INPUTS", "BATCH_INPUTS", "MEMBER_ARGUMENTS")
 
 
@@ -162,7 +162,8 @@ def constant_lines() -> list[str]:
 
 
 def kernel_text(body: str) -> str:
-    """``body`` (the text of ``_kernel_body.py``) with its argument-list markers replaced.
+    """``body`` (the kernel's fixed text, ``_kernel_body.py`` and ``_kernel_entries.py``) with
+    its argument-list markers replaced.
 
     ``RUN_INPUTS`` becomes ``run``'s inputs, ``BATCH_INPUTS`` a batch's, ``MEMBER_ARGUMENTS`` the
     arguments a batch member passes to ``run`` (row ``j`` of each per-run array).

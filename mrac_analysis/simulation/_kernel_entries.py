@@ -1,0 +1,55 @@
+# ruff: noqa: F821
+"""The kernel's entry points beside the closed loop: Monte Carlo batches and regressor samples.
+
+Appended by :mod:`mrac_analysis.simulation.codegen` after ``_kernel_body.py`` (whose ``run``,
+model functions and constants these call); never imported on its own. The argument lists
+``BATCH_INPUTS`` and ``MEMBER_ARGUMENTS`` are printed from ``simulation.signature``.
+"""
+
+
+@njit(error_model="numpy")
+def batch_member(j, BATCH_INPUTS, final, metrics, status):
+    """Run ``j`` of a batch: row ``j`` of every per-run array is its input.
+
+    The record keeps only the first and the last sample (``record_every = n_steps``); the last
+    becomes ``final[j]``, or NaN when the run went non-finite.
+    """
+    m = z0.shape[1]
+    rec_t = np.zeros(2)
+    rec_z = np.zeros((2, m))
+    rec_aux = np.zeros((2, N_AUX))
+    count = run(MEMBER_ARGUMENTS, rec_t, rec_z, rec_aux, metrics[j], status[j])
+    for i in range(m):
+        final[j, i] = rec_z[count - 1, i] if status[j, 0] < 0 else np.nan
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def run_batch(BATCH_INPUTS, final, metrics, status):
+    """Independent unrecorded runs on numba's threads (Monte Carlo); see :func:`batch_member`.
+
+    ``final[j]`` receives the last state (NaN for a run that went non-finite), ``metrics[j]``
+    and ``status[j]`` as in :func:`run`. Every run is the same computation as a single
+    :func:`run`, so its numbers depend neither on the batching nor on the number of threads.
+    """
+    for j in prange(z0.shape[0]):
+        batch_member(j, BATCH_INPUTS, final, metrics, status)
+
+
+@njit(cache=True, error_model="numpy")
+def run_many(BATCH_INPUTS, final, metrics, status):
+    """:func:`run_batch` on the calling thread only (for callers that are themselves parallel,
+    such as Dask worker threads: no threading layer is involved)."""
+    for j in range(z0.shape[0]):
+        batch_member(j, BATCH_INPUTS, final, metrics, status)
+
+
+@njit(cache=True, error_model="numpy")
+def regressor_samples(X, out):
+    """``phi(x_k)`` for each row of ``X`` (for excitation certificates and plots)."""
+    row = np.zeros(N_PARAMS)
+    calls = np.zeros(N_CALLS)
+    for k in range(X.shape[0]):
+        model_calls(X[k], calls)
+        regressor(X[k], calls, row)
+        for j in range(N_PARAMS):
+            out[k, j] = row[j]
