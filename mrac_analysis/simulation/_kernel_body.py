@@ -286,43 +286,26 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             if not K_SAMPLED and not (K_SAT_MODE == SAT_FREEZE and u_stage != ucmd_stage):
                 for j in range(p):
                     theta_hat[j] = ztmp[2 * n + j]
-                # x is the state the controller saw at this stage (never a slice: see above).
-                if K_HAS_NOISE:
-                    law_update(
-                        LawContext(
-                            ts_stage,
-                            xmeas,
-                            r_stage,
-                            u_stage,
-                            e,
-                            sigma_stage,
-                            phi,
-                            theta_hat,
-                            state,
-                            gamma,
-                            law_params,
-                            dt,
-                        ),
-                        thdot,
-                    )
-                else:
-                    law_update(
-                        LawContext(
-                            ts_stage,
-                            ztmp,
-                            r_stage,
-                            u_stage,
-                            e,
-                            sigma_stage,
-                            phi,
-                            theta_hat,
-                            state,
-                            gamma,
-                            law_params,
-                            dt,
-                        ),
-                        thdot,
-                    )
+                # x is the state the controller saw at this stage; K_HAS_NOISE is a constant,
+                # so numba prunes the other branch and no array is bound at run time.
+                x_stage = xmeas if K_HAS_NOISE else ztmp
+                law_update(
+                    LawContext(
+                        ts_stage,
+                        x_stage,
+                        r_stage,
+                        u_stage,
+                        e,
+                        sigma_stage,
+                        phi,
+                        theta_hat,
+                        state,
+                        gamma,
+                        law_params,
+                        dt,
+                    ),
+                    thdot,
+                )
                 for j in range(p):
                     kd[2 * n + j] = thdot[j]
             else:
