@@ -159,9 +159,12 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             else:
                 u_cmd, sigma = controller(z, calls, z, Pb, kx, kr, r, phi, e)
             u = limit if u_cmd > limit else (-limit if u_cmd < -limit else u_cmd)
-            for i in range(n):
-                x_seen[i] = xmeas[i] if K_HAS_NOISE else z[i]
-            if not K_SAMPLED:
+            # K_LAW_POST: the law has a post_step (compiled in; without one nothing reads the
+            # sample's copies after an RK4 step, and numba prunes them and the call).
+            if K_SAMPLED or K_LAW_POST:
+                for i in range(n):
+                    x_seen[i] = xmeas[i] if K_HAS_NOISE else z[i]
+            if not K_SAMPLED and K_LAW_POST:
                 for i in range(n):
                     e_k[i] = e[i]
                 for j in range(p):
@@ -179,11 +182,23 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                     )
                     for j in range(p):
                         theta_hat[j] += ts * thdot[j]
-                    law_post(
-                        LawContext(
-                            t, x_seen, r, u, e, sigma, phi, theta_hat, state, gamma, law_params, ts
+                    if K_LAW_POST:
+                        law_post(
+                            LawContext(
+                                t,
+                                x_seen,
+                                r,
+                                u,
+                                e,
+                                sigma,
+                                phi,
+                                theta_hat,
+                                state,
+                                gamma,
+                                law_params,
+                                ts,
+                            )
                         )
-                    )
                     for j in range(p):
                         z[2 * n + j] = theta_hat[j]
                     if K_HAS_NOISE:
@@ -320,7 +335,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                     acc[i] = acc[i] + weight * kd[i]
         for i in range(m):
             z[i] = z[i] + (dt / 6.0) * acc[i]
-        if not K_SAMPLED:
+        if not K_SAMPLED and K_LAW_POST:
             for j in range(p):
                 theta_hat[j] = z[2 * n + j]
             # The law's step: the sample the RK4 step started from, the estimate after it.

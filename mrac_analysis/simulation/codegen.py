@@ -308,6 +308,7 @@ def kernel_module_source(
     # functions are inlined so the context's arrays are never reference-counted across a call.
     lines.append("law_update = jit_law_function(_law_update_py)")
     lines.append("law_post = jit_law_function(_law_post_py)")
+    lines.append(f"K_LAW_POST = {cls.post_step is not _kernels.no_post_step!r}")
     lines += structure.lines()
     lines += constant_lines()
     body = kernel_text("\n\n".join(path.read_text(encoding="utf-8") for path in _BODY))
