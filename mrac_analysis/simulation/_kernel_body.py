@@ -6,15 +6,19 @@ that first defines the model functions generated from the symbolic plant (``mode
 ``plant_rhs`` with the disturbances, ``regressor`` returning the known term ``h``, and
 ``command``), binds the design's adaptive law as ``law_update`` / ``law_post``, sets
 ``N_STATES``, ``N_PARAMS`` and ``N_CALLS``, and then appends this text; numba compiles the
-entry points (``run``, ``run_batch``, ``run_many``, ``regressor_samples``) with
-``cache=True``. The closed loop (:func:`run`) is written exactly once, for every scenario and
-for single runs as well as Monte Carlo batches, and holds the lesson's equations:
+entry points (``run`` here; ``run_batch``, ``run_many``, ``regressor_samples`` in
+``_kernel_entries.py``, appended after this text) with ``cache=True``. The closed loop
+(:func:`run`) is written exactly once, for every scenario and for single runs as well as Monte
+Carlo batches, and holds the lesson's equations:
 
 * control (section 3): ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)``
 * plant: the declared equations, plus the scenario's unknown disturbances
 * reference model: ``xm_dot = Am xm + bm r`` (plus the hedge ``b (u - u_cmd)`` when hedging)
-* estimator (section 5): ``thetahat_dot = law(thetahat, phi, e, e^T P b)``; RK4 of the
-  augmented state (section 8) or a forward-Euler estimator at a sample period (section 8.1).
+* estimator (section 5): ``thetahat_dot = law(ctx)`` over the context
+  ``(t, x, r, u, e, e^T P b, phi, thetahat, law state, Gamma, options, step)``; RK4 of the
+  augmented state (section 8) or a forward-Euler estimator at a sample period (section 8.1);
+  the law's ``post_step(ctx)`` after each estimator step (its projection and the discrete
+  update of the law's own state, see ``laws._kernels``).
 
 Why it is shaped this way (speed at IEEE-exact results): numba reference-counts the arrays a
 function receives or creates, through runtime calls LLVM cannot remove, and a helper with
@@ -43,29 +47,8 @@ check reports, instead of raising out of compiled code. No ``fastmath``: results
 bit-identical to the previous kernel, run to run, and batch to single run.
 """
 
-METHOD_RK4 = 0
-METHOD_SAMPLED = 1
-SAT_CLIP = 0
-SAT_FREEZE = 1
-SAT_HEDGE = 2
-# Indices into the metrics vector written by ``run`` (mirrored in ``simulation.metrics``).
-M_PEAK_E = 0
-M_INT_E2 = 1
-M_PEAK_U = 2
-M_TIME_SAT = 3
-M_MAX_THETA = 4
-M_FIT_N = 5
-M_FIT_T = 6
-M_FIT_Y = 7
-M_FIT_TT = 8
-M_FIT_TY = 9
-N_METRICS = 10
-# Columns of the auxiliary record: applied and commanded control, e^T P b, command.
-AUX_U = 0
-AUX_U_CMD = 1
-AUX_SIGMA = 2
-AUX_R = 3
-N_AUX = 4
+# The codes METHOD_* / SAT_*, the record columns AUX_* / N_AUX and the metric indices
+# M_* / N_METRICS are printed by codegen from simulation.signature (defined once there).
 # RK4 stage nodes c_s and weights w_s (the final combination is k1 + 2 k2 + 2 k3 + k4).
 RK4_NODES = (0.0, 0.5, 0.5, 1.0)
 RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
@@ -90,32 +73,7 @@ def controller(x, calls, zs, Pb, kx, kr, r, phi, e):
 
 
 @njit(cache=True, error_model="numpy")
-def run(
-    dt,
-    n_steps,
-    record_every,
-    method,
-    sample_ratio,
-    z0,
-    theta_true,
-    kx,
-    kr,
-    Am,
-    bm,
-    b,
-    Pb,
-    gamma,
-    law_params,
-    limit,
-    sat_mode,
-    noise,
-    has_noise,
-    rec_t,
-    rec_z,
-    rec_aux,
-    metrics,
-    status,
-):
+def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
     """The closed loop: integrate ``n_steps`` fixed steps from ``z0``.
 
     Every ``record_every``-th sample and the last go to ``rec_t`` / ``rec_z``
@@ -125,12 +83,12 @@ def run(
     at the last finite sample before it). Metrics are accumulated at every step (not only
     recorded ones), so a decimated record loses no peak.
 
-    ``method``, ``sat_mode`` and ``has_noise`` must match the structure compiled into this
+    ``method``, ``saturation`` and ``has_noise`` must match the structure compiled into this
     kernel (``K_SAMPLED``, ``K_SAT_MODE``, ``K_HAS_NOISE``); they are checked, not used.
     """
     if (
         (method == METHOD_SAMPLED) != K_SAMPLED
-        or sat_mode != K_SAT_MODE
+        or saturation != K_SAT_MODE
         or has_noise != K_HAS_NOISE
     ):
         raise ValueError("kernel inputs do not match the structure this kernel was compiled for")
@@ -148,6 +106,14 @@ def run(
     e = np.zeros(n)
     theta_hat = np.zeros(p)
     thdot = np.zeros(p)
+    # The law's context (laws._kernels.LawContext): the state the controller saw at the last
+    # sample and, for post_step after an RK4 step, that sample's error and regressor.
+    x_seen = np.zeros(n)
+    e_k = np.zeros(n)
+    phi_k = np.zeros(p)
+    state = np.zeros(law_state0.shape[0])
+    for i in range(state.shape[0]):
+        state[i] = law_state0[i]
     calls = np.zeros(N_CALLS)
     meas_calls = np.zeros(N_CALLS)
     # The command is reused when its time repeats bitwise (RK4 evaluates the midpoint twice,
@@ -193,15 +159,46 @@ def run(
             else:
                 u_cmd, sigma = controller(z, calls, z, Pb, kx, kr, r, phi, e)
             u = limit if u_cmd > limit else (-limit if u_cmd < -limit else u_cmd)
+            # K_LAW_POST: the law has a post_step (compiled in; without one nothing reads the
+            # sample's copies after an RK4 step, and numba prunes them and the call).
+            if K_SAMPLED or K_LAW_POST:
+                for i in range(n):
+                    x_seen[i] = xmeas[i] if K_HAS_NOISE else z[i]
+            if not K_SAMPLED and K_LAW_POST:
+                for i in range(n):
+                    e_k[i] = e[i]
+                for j in range(p):
+                    phi_k[j] = phi[j]
             if K_SAMPLED:
                 # Section 8.1 flowchart: error, regressor, estimator update, then the control.
                 if not (K_SAT_MODE == SAT_FREEZE and u != u_cmd):
                     for j in range(p):
                         theta_hat[j] = z[2 * n + j]
-                    law_update(theta_hat, phi, e, sigma, gamma, law_params, thdot)
+                    law_update(
+                        LawContext(
+                            t, x_seen, r, u, e, sigma, phi, theta_hat, state, gamma, law_params, ts
+                        ),
+                        thdot,
+                    )
                     for j in range(p):
                         theta_hat[j] += ts * thdot[j]
-                    law_post(theta_hat, law_params)
+                    if K_LAW_POST:
+                        law_post(
+                            LawContext(
+                                t,
+                                x_seen,
+                                r,
+                                u,
+                                e,
+                                sigma,
+                                phi,
+                                theta_hat,
+                                state,
+                                gamma,
+                                law_params,
+                                ts,
+                            )
+                        )
                     for j in range(p):
                         z[2 * n + j] = theta_hat[j]
                     if K_HAS_NOISE:
@@ -293,7 +290,7 @@ def run(
                         if ucmd_stage > limit
                         else (-limit if ucmd_stage < -limit else ucmd_stage)
                     )
-            plant_rhs(ztmp, u_stage, theta_true, ts_stage, calls, kd)
+            plant_rhs(ztmp, u_stage, theta, ts_stage, calls, kd)
             for i in range(n):
                 model = bm[i] * r_stage
                 for q in range(n):
@@ -304,7 +301,26 @@ def run(
             if not K_SAMPLED and not (K_SAT_MODE == SAT_FREEZE and u_stage != ucmd_stage):
                 for j in range(p):
                     theta_hat[j] = ztmp[2 * n + j]
-                law_update(theta_hat, phi, e, sigma_stage, gamma, law_params, thdot)
+                # x is the state the controller saw at this stage; K_HAS_NOISE is a constant,
+                # so numba prunes the other branch and no array is bound at run time.
+                x_stage = xmeas if K_HAS_NOISE else ztmp
+                law_update(
+                    LawContext(
+                        ts_stage,
+                        x_stage,
+                        r_stage,
+                        u_stage,
+                        e,
+                        sigma_stage,
+                        phi,
+                        theta_hat,
+                        state,
+                        gamma,
+                        law_params,
+                        dt,
+                    ),
+                    thdot,
+                )
                 for j in range(p):
                     kd[2 * n + j] = thdot[j]
             else:
@@ -319,10 +335,15 @@ def run(
                     acc[i] = acc[i] + weight * kd[i]
         for i in range(m):
             z[i] = z[i] + (dt / 6.0) * acc[i]
-        if not K_SAMPLED:
+        if not K_SAMPLED and K_LAW_POST:
             for j in range(p):
                 theta_hat[j] = z[2 * n + j]
-            law_post(theta_hat, law_params)
+            # The law's step: the sample the RK4 step started from, the estimate after it.
+            law_post(
+                LawContext(
+                    t, x_seen, r, u, e_k, sigma, phi_k, theta_hat, state, gamma, law_params, dt
+                )
+            )
             for j in range(p):
                 z[2 * n + j] = theta_hat[j]
         bad = -1
@@ -345,189 +366,3 @@ def run(
     metrics[M_FIT_TT] = fit_tt
     metrics[M_FIT_TY] = fit_ty
     return n_rec
-
-
-@njit(error_model="numpy")
-def batch_member(
-    j,
-    dt,
-    n_steps,
-    method,
-    sample_ratio,
-    z0,
-    theta_true,
-    kx,
-    kr,
-    Am,
-    bm,
-    b,
-    Pb,
-    gamma,
-    law_params,
-    limit,
-    sat_mode,
-    noise,
-    has_noise,
-    final,
-    metrics,
-    status,
-):
-    """Run ``j`` of a batch: row ``j`` of every per-run array is its input.
-
-    The record keeps only the first and the last sample (``record_every = n_steps``); the last
-    becomes ``final[j]``, or NaN when the run went non-finite.
-    """
-    m = z0.shape[1]
-    rec_t = np.zeros(2)
-    rec_z = np.zeros((2, m))
-    rec_aux = np.zeros((2, N_AUX))
-    count = run(
-        dt,
-        n_steps,
-        max(n_steps, 1),
-        method,
-        sample_ratio,
-        z0[j],
-        theta_true[j],
-        kx[j],
-        kr[j],
-        Am[j],
-        bm[j],
-        b,
-        Pb[j],
-        gamma[j],
-        law_params[j],
-        limit[j],
-        sat_mode,
-        noise,
-        has_noise,
-        rec_t,
-        rec_z,
-        rec_aux,
-        metrics[j],
-        status[j],
-    )
-    for i in range(m):
-        final[j, i] = rec_z[count - 1, i] if status[j, 0] < 0 else np.nan
-
-
-@njit(cache=True, parallel=True, error_model="numpy")
-def run_batch(
-    dt,
-    n_steps,
-    method,
-    sample_ratio,
-    z0,
-    theta_true,
-    kx,
-    kr,
-    Am,
-    bm,
-    b,
-    Pb,
-    gamma,
-    law_params,
-    limit,
-    sat_mode,
-    noise,
-    has_noise,
-    final,
-    metrics,
-    status,
-):
-    """Independent unrecorded runs on numba's threads (Monte Carlo); see :func:`batch_member`.
-
-    ``final[j]`` receives the last state (NaN for a run that went non-finite), ``metrics[j]``
-    and ``status[j]`` as in :func:`run`. Every run is the same computation as a single
-    :func:`run`, so its numbers depend neither on the batching nor on the number of threads.
-    """
-    for j in prange(z0.shape[0]):
-        batch_member(
-            j,
-            dt,
-            n_steps,
-            method,
-            sample_ratio,
-            z0,
-            theta_true,
-            kx,
-            kr,
-            Am,
-            bm,
-            b,
-            Pb,
-            gamma,
-            law_params,
-            limit,
-            sat_mode,
-            noise,
-            has_noise,
-            final,
-            metrics,
-            status,
-        )
-
-
-@njit(cache=True, error_model="numpy")
-def run_many(
-    dt,
-    n_steps,
-    method,
-    sample_ratio,
-    z0,
-    theta_true,
-    kx,
-    kr,
-    Am,
-    bm,
-    b,
-    Pb,
-    gamma,
-    law_params,
-    limit,
-    sat_mode,
-    noise,
-    has_noise,
-    final,
-    metrics,
-    status,
-):
-    """:func:`run_batch` on the calling thread only (for callers that are themselves parallel,
-    such as Dask worker threads: no threading layer is involved)."""
-    for j in range(z0.shape[0]):
-        batch_member(
-            j,
-            dt,
-            n_steps,
-            method,
-            sample_ratio,
-            z0,
-            theta_true,
-            kx,
-            kr,
-            Am,
-            bm,
-            b,
-            Pb,
-            gamma,
-            law_params,
-            limit,
-            sat_mode,
-            noise,
-            has_noise,
-            final,
-            metrics,
-            status,
-        )
-
-
-@njit(cache=True, error_model="numpy")
-def regressor_samples(X, out):
-    """``phi(x_k)`` for each row of ``X`` (for excitation certificates and plots)."""
-    row = np.zeros(N_PARAMS)
-    calls = np.zeros(N_CALLS)
-    for k in range(X.shape[0]):
-        model_calls(X[k], calls)
-        regressor(X[k], calls, row)
-        for j in range(N_PARAMS):
-            out[k, j] = row[j]

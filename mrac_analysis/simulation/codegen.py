@@ -23,17 +23,23 @@ import inspect
 import os
 import sys
 import threading
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from typing import TYPE_CHECKING
 
 import sympy
 
 from .._version import __version__
 from ..expressions import to_numba_source
 from ..io import write_text_atomically
-from ..laws import LAWS
+from ..laws import LAWS, _kernels
+from .signature import constant_lines, kernel_text
+
+if TYPE_CHECKING:
+    from ..design import Design
 
 __all__ = [
     "KernelSource",
@@ -43,11 +49,14 @@ __all__ = [
     "kernel_module_source",
     "kernel_path",
     "load_kernel",
+    "model_source",
 ]
 
-_BODY = Path(__file__).with_name("_kernel_body.py")
+# The kernel's fixed text: the closed loop, then the batch and sample entry points.
+_BODY = tuple(Path(__file__).with_name(name) for name in ("_kernel_body.py", "_kernel_entries.py"))
 _LOADED: dict[str, ModuleType] = {}
 _LOCK = threading.Lock()
+_MODELS: weakref.WeakKeyDictionary[Design, KernelSource] = weakref.WeakKeyDictionary()
 # Every kernel function is compiled with these options; no fastmath (results stay IEEE-exact,
 # and the printed sign() relies on IEEE evaluation order).
 _OPTIONS = 'error_model="numpy"'
@@ -83,7 +92,7 @@ class KernelStructure:
     sampled : bool
         Forward-Euler estimator at a sample period (section 8.1) instead of RK4 throughout.
     saturation : int
-        Actuator mode: 0 clip, 1 freeze, 2 hedge (``SAT_*`` in the kernel body).
+        Actuator mode: 0 clip, 1 freeze, 2 hedge (:data:`~.signature.SATURATION`).
     has_noise : bool
         Measurement noise is added to the state the controller sees.
     """
@@ -237,6 +246,33 @@ def generate_source(
     return KernelSource(text=text, digest=_digest(text))
 
 
+def model_source(design: Design) -> KernelSource:
+    """The model functions of ``design``'s closed loop (:func:`generate_source` of its plant,
+    command and disturbances), generated once per design."""
+    with _LOCK:
+        cached = _MODELS.get(design)
+    if cached is not None:
+        return cached
+    plant = design.plant
+    unmatched = design.uncertainty.unmatched or tuple(sympy.S.Zero for _ in plant.states)
+    source = generate_source(
+        plant.states,
+        plant.input,
+        plant.parameters,
+        design.time_symbol,
+        plant.equations,
+        plant.regressor,
+        plant.h,
+        design.reference.command,
+        plant.b.tolist(),
+        design.uncertainty.matched,
+        unmatched,
+    )
+    with _LOCK:
+        _MODELS[design] = source
+    return source
+
+
 def kernel_module_source(
     source: KernelSource, law: str, structure: KernelStructure | None = None
 ) -> KernelSource:
@@ -261,17 +297,24 @@ def kernel_module_source(
         cls = LAWS[law]
     except KeyError:
         raise ValueError(f"unknown adaptive law {law!r}; registered: {_law_names()}") from None
-    lines = [f"# adaptive law: {law}"]
+    lines = [
+        f"# adaptive law: {law}",
+        f"from {_kernels.__name__} import LawContext, jit_law_function",
+    ]
     for role, fn in (("update", cls.update), ("post", cls.post_step)):
         lines.append(f"from {fn.__module__} import {fn.__name__} as _law_{role}_py")
     # The update runs at every RK4 stage; inlined at numba level it costs no call (LLVM leaves
-    # a function with loops out of line), which is worth ~0.3 ms of a 2 ms lesson run.
-    lines.append(f'law_update = njit({_OPTIONS}, inline="always")(_law_update_py)')
-    lines.append(f"law_post = njit({_OPTIONS})(_law_post_py)")
+    # a function with loops out of line), which is worth ~0.3 ms of a 2 ms lesson run; both
+    # functions are inlined so the context's arrays are never reference-counted across a call.
+    lines.append("law_update = jit_law_function(_law_update_py)")
+    lines.append("law_post = jit_law_function(_law_post_py)")
+    lines.append(f"K_LAW_POST = {cls.post_step is not _kernels.no_post_step!r}")
     lines += structure.lines()
-    text = source.text + "\n".join(lines) + "\n\n" + _BODY.read_text(encoding="utf-8")
+    lines += constant_lines()
+    body = kernel_text("\n\n".join(path.read_text(encoding="utf-8") for path in _BODY))
+    text = source.text + "\n".join(lines) + "\n\n" + body
     # numba freezes a law module's constants into the machine code, so the whole modules count.
-    modules = sorted({cls.update.__module__, cls.post_step.__module__})
+    modules = sorted({cls.update.__module__, cls.post_step.__module__, _kernels.__name__})
     law_sources = "".join(inspect.getsource(sys.modules[name]) for name in modules)
     return KernelSource(text=text, digest=_digest(text + law_sources), law=law, structure=structure)
 
