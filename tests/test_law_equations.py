@@ -136,7 +136,7 @@ def test_title_page_prints_the_laws_own_rate(lesson: ma.Design) -> None:
     from mrac_analysis.report.pages.title import title_page
     from mrac_analysis.scenario import design_with
 
-    certificates: Any = SimpleNamespace(lyapunov=lesson.lyapunov)
+    certificates: Any = SimpleNamespace(lyapunov=ma.lyapunov_certificate(lesson))
     lines = {}
     designs = {
         "gradient": lesson,

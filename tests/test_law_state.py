@@ -16,9 +16,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+import sympy
 
 from mrac_analysis.exceptions import ScenarioError
-from mrac_analysis.laws import LAWS, AdaptiveLaw
+from mrac_analysis.laws import LAWS, AdaptiveLaw, LawSymbols, Option, register_law
 from mrac_analysis.scenario import design_with
 from mrac_analysis.simulation import run as R
 
@@ -54,18 +55,12 @@ def probe_post_step(ctx: Any) -> None:
 
 class StateProbe(AdaptiveLaw):
     name = "test-state-probe"
-    options = ("which",)
+    option_specs = (Option("which", "which context entry the state sums", default=0.0),)
+    guarantee = "None (a probe of the law context, for tests)."
+    reference = "tests/test_law_state.py"
+    compared = False
     update = staticmethod(probe_update)
     post_step = staticmethod(probe_post_step)
-
-    def __init__(self, *, which: float = 0.0) -> None:
-        self.which = float(which)
-
-    def pack(self, n_parameters: int) -> Any:
-        return np.array([self.which])
-
-    def settings(self) -> dict[str, Any]:
-        return {"which": self.which}
 
     def state_size(self, n_states: int, n_parameters: int) -> int:
         return 2
@@ -73,10 +68,14 @@ class StateProbe(AdaptiveLaw):
     def initial_state(self, n_states: int, n_parameters: int) -> Any:
         return np.array([START, 0.0])
 
+    def rate(self, s: LawSymbols) -> sympy.Matrix:
+        return sympy.zeros(s.theta_hat.shape[0], 1)
+
 
 @pytest.fixture
-def probe(monkeypatch, lesson):
-    monkeypatch.setitem(LAWS, StateProbe.name, StateProbe)
+def probe(lesson):
+    saved = dict(LAWS)
+    register_law(StateProbe)
 
     def design(which: int, **changes: Any):
         return design_with(
@@ -90,7 +89,11 @@ def probe(monkeypatch, lesson):
             },
         )
 
-    return design
+    try:
+        yield design
+    finally:
+        LAWS.clear()
+        LAWS.update(saved)
 
 
 def _signal(raw: Any, which: str) -> np.ndarray:
