@@ -1,5 +1,8 @@
 """Certificates: Lyapunov ``P``, stability LMI, persistent excitation, decrease along a run.
 
+``certify`` computes every registered certificate (:mod:`~mrac_analysis.certificates.registry`):
+a new one is one file declaring a :class:`CertificateKind` and one :func:`register_certificate`.
+
 Each is an object saying what was checked, by which method, with what margin, and whether an
 independent numerical re-check confirmed it — never a bare boolean.
 """
@@ -15,13 +18,23 @@ from .excitation import ExcitationCertificate, excitation_certificate, gram_wind
 from .lmi import LMICertificate, check_lmi, lmi_certificate
 from .lyapunov import LyapunovCertificate, design_lyapunov, exact_lyapunov
 from .lyapunov import lyapunov_certificate as _lyapunov_from_matrices
+from .registry import (
+    CERTIFICATES,
+    CertificateKind,
+    CertifyContext,
+    register_certificate,
+    unregister_certificate,
+)
 
 if TYPE_CHECKING:
     from ..design import Design
 
 __all__ = [
+    "CERTIFICATES",
     "Certificate",
+    "CertificateKind",
     "CertificateSet",
+    "CertifyContext",
     "DecreaseCertificate",
     "ExcitationCertificate",
     "LMICertificate",
@@ -34,8 +47,10 @@ __all__ = [
     "gram_windows",
     "lmi_certificate",
     "lyapunov_certificate",
+    "register_certificate",
     "scan_windows",
     "to_jsonable",
+    "unregister_certificate",
 ]
 
 

@@ -4,22 +4,29 @@ stores as ``certificates.json``."""
 from __future__ import annotations
 
 import platform
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import metadata
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from ..limits import check_certificate_dimension, check_excitation
-from .base import to_jsonable
-from .decrease import DecreaseCertificate, decrease_certificate
-from .excitation import ExcitationCertificate, excitation_certificate
-from .lmi import LMICertificate, lmi_certificate
-from .lyapunov import LyapunovCertificate, design_lyapunov
+from .base import Certificate, to_jsonable
+from .decrease import DECREASE, DecreaseCertificate
+from .excitation import EXCITATION, ExcitationCertificate
+from .lmi import LMI, LMICertificate
+from .lyapunov import LYAPUNOV, LyapunovCertificate
+from .registry import CERTIFICATES, CertificateKind, CertifyContext, register_certificate
 
 if TYPE_CHECKING:
     from ..design import Design
     from ..simulation import Trajectory
+
+# The built-in certificates, in the order certify computes, prints and stores them; a
+# certificate from elsewhere is one register_certificate call (appended after these).
+for _kind in (LYAPUNOV, LMI, EXCITATION, DECREASE):
+    register_certificate(_kind)
 
 __all__ = ["CertificateSet", "certify", "software_versions"]
 
@@ -49,24 +56,45 @@ def software_versions() -> dict[str, str]:
 class CertificateSet:
     """The structure found and every certificate of one design.
 
+    The registered certificates (:data:`~mrac_analysis.certificates.registry.CERTIFICATES`) by
+    name, in registration order: ``certificates["lmi"]``, or as attributes for the built-in
+    ones (``certificates.lmi``).
+
     Attributes
     ----------
     design : Design
-    lyapunov : LyapunovCertificate
-        ``P`` from ``control.lyap`` (float and exact).
-    lmi : LMICertificate
-        Stability LMI by cvxpy, re-checked in numpy, and the best decay rate.
-    excitation : ExcitationCertificate
-        Persistent excitation of the regressor along the nominal run.
-    decrease : DecreaseCertificate
-        Lyapunov decrease along the nominal run.
+    certificates : mapping of str to Certificate
+        Every certificate computed, by registered name.
+    kinds : tuple of CertificateKind
+        What was registered when they were computed (JSON keys, what counts).
     """
 
     design: Design
-    lyapunov: LyapunovCertificate
-    lmi: LMICertificate
-    excitation: ExcitationCertificate
-    decrease: DecreaseCertificate
+    certificates: Mapping[str, Certificate]
+    kinds: tuple[CertificateKind, ...]
+
+    def __getitem__(self, name: str) -> Certificate:
+        return self.certificates[name]
+
+    @property
+    def lyapunov(self) -> LyapunovCertificate:
+        """``P`` solving ``Am^T P + P Am = -Q`` (float and exact), checked."""
+        return cast(LyapunovCertificate, self.certificates[LYAPUNOV.name])
+
+    @property
+    def lmi(self) -> LMICertificate:
+        """Stability LMI by cvxpy, re-checked in numpy, and the best decay rate."""
+        return cast(LMICertificate, self.certificates[LMI.name])
+
+    @property
+    def excitation(self) -> ExcitationCertificate:
+        """Persistent excitation of the regressor along the nominal run."""
+        return cast(ExcitationCertificate, self.certificates[EXCITATION.name])
+
+    @property
+    def decrease(self) -> DecreaseCertificate:
+        """Lyapunov decrease along the nominal run."""
+        return cast(DecreaseCertificate, self.certificates[DECREASE.name])
 
     @property
     def stability_verified(self) -> bool:
@@ -93,13 +121,16 @@ class CertificateSet:
     def failures(self, *, require_pe: bool = False) -> list[str]:
         """Titles of the certificates that count and did not verify (empty: all verified).
 
-        Lyapunov, LMI and decrease always count; persistent excitation counts with
-        ``require_pe`` (it is a property of the command signal, not of the design's stability).
-        This is the exit-code rule of ``mrac-analysis certify``: 0 exactly when this is empty.
+        Every registered certificate counts unless its kind says otherwise: Lyapunov, LMI and
+        decrease always; persistent excitation only with ``require_pe`` (it is a property of the
+        command signal, not of the design's stability). This is the exit-code rule of
+        ``mrac-analysis certify``: 0 exactly when this is empty.
         """
-        counted = [self.lyapunov, self.lmi, self.decrease]
-        if require_pe:
-            counted.append(self.excitation)
+        counted = [
+            self.certificates[kind.name]
+            for kind in self.kinds
+            if kind.counts or (require_pe and kind.name == EXCITATION.name)
+        ]
         return [c.title for c in counted if not c.verified]
 
     def structure_dict(self) -> dict[str, Any]:
@@ -120,8 +151,7 @@ class CertificateSet:
     def to_dict(self) -> dict[str, Any]:
         """The JSON document of ``mrac-analysis certify --json`` and ``certificates.json``."""
         design = self.design
-        pe = self.excitation.to_dict()
-        lyap = self.lyapunov.to_dict()
+        entries = {kind.json_key: self.certificates[kind.name].to_dict() for kind in self.kinds}
         return to_jsonable(
             {
                 "scenario": design.name,
@@ -136,10 +166,7 @@ class CertificateSet:
                         str(complex(v)) for v in np.linalg.eigvals(design.reference.Am)
                     ],
                 },
-                "lyapunov": lyap,
-                "lmi": self.lmi.to_dict(),
-                "pe": pe,
-                "lyapunov_decrease": self.decrease.to_dict(),
+                **entries,
                 "stability_verified": self.stability_verified,
                 "decrease_verified": self.decrease.verified,
                 "persistently_exciting": self.pe_verified,
@@ -148,18 +175,9 @@ class CertificateSet:
 
     def __str__(self) -> str:
         d = self.design
-        parts = [
-            d.summary(),
-            "",
-            str(self.lyapunov),
-            "",
-            str(self.lmi),
-            "",
-            str(self.excitation),
-            "",
-            str(self.decrease),
-            "",
-        ]
+        parts = [d.summary(), ""]
+        for kind in self.kinds:
+            parts += [str(self.certificates[kind.name]), ""]
         verdict = "VERIFIED" if self.stability_verified else "NOT VERIFIED"
         decrease = "VERIFIED" if self.decrease.verified else "NOT VERIFIED"
         parts.append(
@@ -197,19 +215,10 @@ def certify(
     )
     check_excitation(design.simulation.n_recorded, design.plant.n_parameters, limits)
     run = simulate(design) if trajectory is None else trajectory
-    excitation = excitation_certificate(
-        run.t,
-        run.phi,
-        window=pe_window,
-        parameter_names=design.plant.parameter_names,
-        solver=solver,
-        limits=limits,
-    )
-    decrease = decrease_certificate(run.t, run.V, run.e, design.Q)
+    context = CertifyContext(design=design, run=run, solver=solver, pe_window=pe_window)
+    kinds = tuple(CERTIFICATES.values())
     return CertificateSet(
         design=design,
-        lyapunov=design_lyapunov(design),
-        lmi=lmi_certificate(design.reference.Am, solver=solver),
-        excitation=excitation,
-        decrease=decrease,
+        certificates={kind.name: kind.compute(context) for kind in kinds},
+        kinds=kinds,
     )

@@ -15,6 +15,7 @@ import numpy as np
 from .._typing import ArrayLike, Float1D, Float2D
 from ._samples import finite_array, time_grid
 from .base import Certificate
+from .registry import CertificateKind, CertifyContext
 
 __all__ = ["DecreaseCertificate", "decrease_certificate"]
 
@@ -200,3 +201,12 @@ def decrease_certificate(
         dissipation_gap=gap,
         tolerance=tol,
     )
+
+
+def _from_context(context: CertifyContext) -> DecreaseCertificate:
+    run = context.run
+    return decrease_certificate(run.t, run.V, run.e, context.design.Q)
+
+
+DECREASE = CertificateKind("decrease", "lyapunov_decrease", _from_context)
+"""The Lyapunov decrease along the nominal run as ``certify`` computes it."""

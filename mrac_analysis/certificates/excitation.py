@@ -46,6 +46,7 @@ from .gram import (
     gram_windows,
     scan_windows,
 )
+from .registry import CertificateKind, CertifyContext
 
 __all__ = [
     "ABSOLUTE_THRESHOLD",
@@ -425,3 +426,19 @@ def excitation_certificate(
         parameter_names=names,
         explanation=explanation,
     )
+
+
+def _from_context(context: CertifyContext) -> ExcitationCertificate:
+    run, design = context.run, context.design
+    return excitation_certificate(
+        run.t,
+        run.phi,
+        window=context.pe_window,
+        parameter_names=design.plant.parameter_names,
+        solver=context.solver,
+        limits=design.simulation.limits,
+    )
+
+
+EXCITATION = CertificateKind("excitation", "pe", _from_context, counts=False)
+"""Persistent excitation along the nominal run; counts in the verdict only with ``require_pe``."""

@@ -18,6 +18,7 @@ from .._typing import ArrayLike, Float1D, Float2D
 from ..exceptions import SolverError
 from ._solvers import import_cvxpy, select_solver, solve
 from .base import Certificate
+from .registry import CertificateKind, CertifyContext
 
 __all__ = ["LMICertificate", "check_lmi", "lmi_certificate", "lmi_resolution"]
 
@@ -397,3 +398,11 @@ def lmi_certificate(
         eps=eps,
         condition_number=condition_number,
     )
+
+
+def _from_context(context: CertifyContext) -> LMICertificate:
+    return lmi_certificate(context.design.reference.Am, solver=context.solver)
+
+
+LMI = CertificateKind("lmi", "lmi", _from_context)
+"""The stability LMI of ``Am`` as ``certify`` computes it."""

@@ -24,6 +24,7 @@ from ..exceptions import CertificateError
 from ..lyapunov_equation import lyapunov_matrix_and_asymmetry
 from ..validation import as_positive_definite
 from .base import Certificate
+from .registry import CertificateKind, CertifyContext
 
 if TYPE_CHECKING:
     from ..design import Design
@@ -300,3 +301,11 @@ def design_lyapunov(design: Design) -> LyapunovCertificate:
     certificate = lyapunov_certificate(design.reference.Am, design.Q, notes=design.notes)
     with _LOCK:
         return _BY_DESIGN.setdefault(design, certificate)
+
+
+def _from_context(context: CertifyContext) -> LyapunovCertificate:
+    return design_lyapunov(context.design)
+
+
+LYAPUNOV = CertificateKind("lyapunov", "lyapunov", _from_context)
+"""The Lyapunov certificate of the design's ``P`` as ``certify`` computes it."""
