@@ -12,6 +12,7 @@ import re
 import sys
 import tempfile
 import traceback
+import types
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,7 +26,11 @@ def main() -> int:
         blocks = BLOCK.findall(page.read_text(encoding="utf-8"))
         if not blocks:
             continue
-        namespace: dict[str, object] = {"__name__": "__docs__"}
+        # A real module, so that what a page defines (a dataclass, a pickled object) can find
+        # its module the way it would in a user's file.
+        module = types.ModuleType("__docs__")
+        sys.modules[module.__name__] = module
+        namespace = module.__dict__
         with tempfile.TemporaryDirectory() as tmp:
             cwd = os.getcwd()
             os.chdir(tmp)

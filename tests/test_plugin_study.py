@@ -189,3 +189,20 @@ def test_without_the_registration_the_study_is_unknown(tmp_path: Path) -> None:
         ma.load_scenario(scenario)
     with pytest.raises(ValueError, match="already registered"):
         register_study(registered_studies()[1])
+
+
+class NoFigureStudy(InitialConditionStudy):
+    name = "no_figure"
+    pages = (Page("no_figure", "A page that draws nothing", lambda table, results: None),)
+
+
+def test_a_page_that_draws_no_figure_is_named(tmp_path: Path) -> None:
+    register_study(NoFigureStudy())
+    try:
+        scenario = _scenario(tmp_path, '\n[experiments]\nrun = ["no_figure"]\n')
+        design = ma.load_scenario(scenario)
+        with pytest.raises(TypeError, match=r"study 'no_figure', page 'no_figure': .*NoneType"):
+            build_report(design, tmp_path / "out")
+        assert not (tmp_path / "out" / "report.pdf").exists()
+    finally:
+        unregister_study("no_figure")

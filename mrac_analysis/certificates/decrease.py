@@ -85,6 +85,19 @@ class DecreaseCertificate(Certificate):
         return "\n".join([super().__str__(), *extra])
 
 
+def dissipation_rate(e: Float2D, Q: Float2D) -> Float1D:
+    """``e^T Q e`` at every sample (rows of ``e``): the rate ``V`` must fall at (section 5)."""
+    return np.einsum("ki,ij,kj->k", e, Q, e)
+
+
+def running_dissipation(t: Float1D, e: Float2D, Q: Float2D) -> Float1D:
+    """``int_0^t e^T Q e dtau`` at every sample by the trapezoid rule (0 at the first sample):
+    the bound ``V(0) - V(t)`` must stay above along the run (section 5.1)."""
+    rate = dissipation_rate(e, Q)
+    steps = 0.5 * np.diff(t) * (rate[1:] + rate[:-1])
+    return np.concatenate(([0.0], np.cumsum(steps)))
+
+
 def decrease_certificate(
     t: ArrayLike,
     V: ArrayLike,
@@ -150,7 +163,7 @@ def decrease_certificate(
             f"Q must be positive semidefinite (lesson section 5), got eigenvalues {q_eig.tolist()}"
         )
 
-    rate = np.einsum("ki,ij,kj->k", err, q_sym, err)
+    rate = dissipation_rate(err, q_sym)
     dissipation = float(np.trapezoid(rate, grid))
     drop = float(v[0] - v[-1])
     gap = drop - dissipation

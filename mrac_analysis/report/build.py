@@ -122,7 +122,19 @@ def _page_maker(page: Page, study_name: str, results: ReportResults) -> Callable
         reason = results.unavailable.get(study_name, "the experiment was not run")
         return lambda: unavailable_page(page.key, reason)
     draw = _drawing(page)
-    return lambda: draw(table, results)
+
+    def make() -> Any:
+        from matplotlib.figure import Figure
+
+        figure = draw(table, results)
+        if not isinstance(figure, Figure):
+            raise TypeError(
+                f"study {study_name!r}, page {page.key!r}: its draw function returned "
+                f"{type(figure).__name__}, not a matplotlib Figure"
+            )
+        return figure
+
+    return make
 
 
 def report_pages(results: ReportResults) -> list[tuple[str, Callable[[], Any]]]:

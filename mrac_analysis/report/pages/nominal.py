@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from ...certificates.decrease import running_dissipation
 from ..style import COLORS, FAILED, FONT, GOOD
 from ..style import axes as _axes
 from ..style import estimates as _estimates
@@ -212,7 +213,7 @@ def parameters_page(trajectory: Trajectory, decrease: DecreaseCertificate) -> Fi
     _axes(ax, "Parameter-error norm ||thetatilde|| (log scale)", "||thetatilde|| (–)", log=True)
     ax = fig.add_subplot(grid[1, :])
     v = trajectory.V
-    bound = v[0] - _cumulative_dissipation(trajectory)
+    bound = v[0] - running_dissipation(trajectory.t, trajectory.e, trajectory.Q)
     ax.plot(t, v, color=COLORS[0], lw=2.4, label="V(t)")
     ax.plot(
         t,
@@ -239,14 +240,6 @@ def parameters_page(trajectory: Trajectory, decrease: DecreaseCertificate) -> Fi
         text += "The run does not show the decrease the lesson's proof predicts; see page 2."
     fig.text(0.07, 0.125, _wrap(text, 150), fontsize=FONT, va="top", linespacing=1.35)
     return fig
-
-
-def _cumulative_dissipation(trajectory: Trajectory) -> Any:
-    """``int_0^t e^T Q e dtau`` by the trapezoid rule on the recorded samples."""
-    e = trajectory.e
-    integrand = np.einsum("ki,ij,kj->k", e, trajectory.Q, e)
-    steps = 0.5 * np.diff(trajectory.t) * (integrand[1:] + integrand[:-1])
-    return np.concatenate(([0.0], np.cumsum(steps)))
 
 
 def _change(start: float, end: float) -> str:
