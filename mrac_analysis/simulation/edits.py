@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from ..design import Design
-from ..laws import law_from_options
+from ..laws import LAWS, law_from_options
+from ..schema import check_key
 from ..validation import as_number, as_positive_definite, as_vector
 from .inputs import KernelInputs, kernel_inputs, own_array
 
@@ -51,7 +52,9 @@ def edited_inputs(
     law_changed = False
     option_names = set(type(design.law).options)
     for key, value in changes.items():
-        table, _, leaf = key.rpartition(".")
+        # The schema reads the key (the same checks and messages as design_with); this maps
+        # the keys that are kernel arguments to them.
+        table, leaf = check_key(design.document, key, LAWS)
         if table == "plant.parameters" and leaf in plant.parameter_names:
             theta[plant.parameter_names.index(leaf)] = as_number(value, key=key)
         elif key == "plant.initial_state":
