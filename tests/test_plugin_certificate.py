@@ -10,6 +10,7 @@ first 5 s the lesson's estimates rise from 0 to ``||thetahat|| = 0.31`` on their
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -126,3 +127,13 @@ def test_registration_refuses_a_taken_name_or_key(registered):
         register_certificate(CertificateKind("design", "x", estimate_bound))
     with pytest.raises(TypeError, match="expected a CertificateKind"):
         register_certificate(estimate_bound)  # type: ignore[arg-type]
+
+
+def test_with_certificates_replaces_by_name_only(short):
+    certificates = ma.certify(short)
+    failing = dataclasses.replace(certificates.lmi, verified=False)
+    changed = certificates.with_certificates(lmi=failing)
+    assert changed.lmi is failing and certificates.lmi.verified
+    assert changed.failures() == [failing.title]
+    with pytest.raises(KeyError, match="no certificate 'lmj'"):
+        certificates.with_certificates(lmj=failing)

@@ -432,7 +432,7 @@ def lesson_set(lesson, lesson_run):
 def test_each_failing_certificate_makes_certify_exit_1(monkeypatch, capsys, lesson_set, name):
     """Force each certificate to fail in turn: exit 1 exactly when one that counts failed;
     PE counts with --require-pe."""
-    forced = dataclasses.replace(lesson_set, **{name: _failing(getattr(lesson_set, name))})
+    forced = lesson_set.with_certificates(**{name: _failing(getattr(lesson_set, name))})
     monkeypatch.setattr("mrac_analysis.certificates.certify", lambda design, **_: forced)
     code = main(["certify"])
     out = capsys.readouterr().out
@@ -462,8 +462,8 @@ def test_pe_found_but_not_confirmed_is_not_pe(lesson_set):
     """SCS disagreeing with numpy (require_pe_ignores_unverified_pe.toml): persistently_exciting
     by the eigenvalues, but the certificate is not verified, so no 'yes' is printed, it says why,
     and --require-pe fails."""
-    unconfirmed = dataclasses.replace(
-        lesson_set, excitation=_failing(lesson_set.excitation, persistently_exciting=True)
+    unconfirmed = lesson_set.with_certificates(
+        excitation=_failing(lesson_set.excitation, persistently_exciting=True)
     )
     assert isinstance(unconfirmed, CertificateSet)
     assert not unconfirmed.pe_verified

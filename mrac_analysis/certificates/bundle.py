@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import platform
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import metadata
 from typing import TYPE_CHECKING, Any, cast
 
@@ -75,6 +75,21 @@ class CertificateSet:
 
     def __getitem__(self, name: str) -> Certificate:
         return self.certificates[name]
+
+    def with_certificates(self, **changes: Certificate) -> CertificateSet:
+        """A copy with the named certificates replaced (e.g. to see how a failure reads).
+
+        Raises
+        ------
+        KeyError
+            For a name this set has no certificate under.
+        """
+        unknown = sorted(set(changes) - set(self.certificates))
+        if unknown:
+            raise KeyError(
+                f"no certificate {unknown[0]!r} in this set (it has {', '.join(self.certificates)})"
+            )
+        return replace(self, certificates={**self.certificates, **changes})
 
     @property
     def lyapunov(self) -> LyapunovCertificate:
