@@ -201,26 +201,8 @@ def _build(document: Mapping[str, Any]) -> Design:
 def load_scenario(
     source: str | Path | Mapping[str, Any] | None = None, *, check: DocumentCheck | None = None
 ) -> Design:
-    """Load and validate a scenario.
-
-    Parameters
-    ----------
-    source : str, path, mapping or None
-        ``None`` for the built-in lesson scenario; the name of a built-in scenario
-        (:data:`BUILTIN_SCENARIOS`); a path to a TOML file; TOML text; or an already parsed
-        document.
-    check : callable, optional
-        As for :func:`design_from_document`.
-
-    Returns
-    -------
-    Design
-
-    Raises
-    ------
-    ScenarioError
-        Naming the file and key at fault.
-    """
+    """:func:`mrac_analysis.scenario.load_scenario` with ``check`` as for
+    :func:`design_from_document` (the public function passes the ``[experiments]`` check)."""
     if isinstance(source, Mapping):
         return design_from_document(source, check=check)
     text, origin = scenario_text(source)
@@ -307,22 +289,8 @@ def make_design(
 def design_with(
     design: Design, changes: Mapping[str, Any], *, check: DocumentCheck | None = None
 ) -> Design:
-    """A copy of ``design`` with scenario keys replaced, validated like a file.
-
-    Parameters
-    ----------
-    design : Design
-    changes : mapping
-        Dotted scenario keys to new values, e.g. ``{"adaptation.gamma": [2, 2],
-        "plant.parameters.theta1": 1.0, "command.r": "0"}``.
-    check : callable, optional
-        As for :func:`design_from_document`.
-
-    Raises
-    ------
-    ScenarioError
-        For a key that names no table or parameter (with a did-you-mean), or an invalid value.
-    """
+    """:func:`mrac_analysis.scenario.design_with` with ``check`` as for
+    :func:`design_from_document`: the studies edit designs here, below the loader."""
     document = copy.deepcopy(design.document)
     for dotted, value in changes.items():
         set_key(document, dotted, _plain(_expr_text(value)), LAWS)

@@ -25,12 +25,11 @@ from typing import Any
 
 import numpy as np
 import pytest
-from guards import hang_guard
+from guards import assert_refused, hang_guard
 from scenario_docs import FULL_DOC, LESSON_DOC, LESSON_TEXT
 
 import mrac_analysis as ma
 from mrac_analysis.cli import main
-from mrac_analysis.exceptions import ScenarioError
 from mrac_analysis.limits import Limits
 from mrac_analysis.scenario import (
     MAX_EXPANDED_TERMS,
@@ -138,16 +137,6 @@ def write(tmp_path: Path):
         return path
 
     return writer
-
-
-def assert_refused(source: Any, *fragments: str) -> str:
-    """``load_scenario(source)`` raises ScenarioError, quickly, naming every fragment."""
-    with hang_guard(), pytest.raises(ScenarioError) as info:
-        ma.load_scenario(source)
-    message = str(info.value)
-    for fragment in fragments:
-        assert fragment in message, message
-    return message
 
 
 def assert_cli_refuses(args: list[str], capsys: pytest.CaptureFixture[str], *fragments: str) -> str:

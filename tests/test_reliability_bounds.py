@@ -10,11 +10,10 @@ from __future__ import annotations
 
 import math
 import tracemalloc
-from pathlib import Path
 
 import numpy as np
 import pytest
-from guards import hang_guard
+from guards import assert_refused as refused
 from scenario_docs import LESSON_TEXT
 
 import mrac_analysis as ma
@@ -37,16 +36,6 @@ def lesson_text(simulation: str) -> str:
     """The lesson scenario with its ``[simulation]`` table body replaced."""
     assert LESSON_SIMULATION in LESSON_TEXT
     return LESSON_TEXT.replace(LESSON_SIMULATION, simulation)
-
-
-def refused(source: str | Path, *fragments: str) -> str:
-    """``load_scenario`` refuses within a second (nothing is allocated or run), naming each."""
-    with hang_guard(), pytest.raises(ScenarioError) as info:
-        ma.load_scenario(source)
-    message = str(info.value)
-    for fragment in fragments:
-        assert fragment in message, message
-    return message
 
 
 # --- simulation steps (time bombs) ----------------------------------------------------------
