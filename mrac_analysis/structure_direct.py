@@ -23,7 +23,7 @@ import sympy
 from .exceptions import NotLinearInParametersError, StructureError, UnmatchedUncertaintyError
 from .matched_plant import MatchedPlant, as_float, exact_number, same_function
 
-__all__ = ["COMMAND", "analyse_direct", "with_ideal_gains"]
+__all__ = ["COMMAND", "analyse_direct", "linear_in_one_state", "with_ideal_gains"]
 
 COMMAND = sympy.Symbol("r", real=True, finite=True)
 """The command symbol of the augmented regressor ``[Phi; -x; -r]`` (its extra assumption keeps
@@ -61,7 +61,7 @@ def _gain_factor(
     return lam, B
 
 
-def _linear_in_one_state(
+def linear_in_one_state(
     expr: sympy.Expr, states: Sequence[sympy.Symbol]
 ) -> tuple[int, float] | None:
     """``(j, c)`` when ``expr == c * x_j`` with a constant ``c``, else None."""
@@ -160,7 +160,7 @@ def analyse_direct(
                         "must multiply known functions of the state"
                     )
             unknown = parameter is not None or with_gain
-            linear = _linear_in_one_state(function, xs)
+            linear = linear_in_one_state(function, xs)
             if i not in driven:
                 if unknown:
                     raise UnmatchedUncertaintyError(
