@@ -193,22 +193,26 @@ class Design:
     notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        n, p = self.plant.n_states, self.plant.n_parameters
+        n, p, m = self.plant.n_states, self.plant.n_parameters, self.plant.n_inputs
+        # Several inputs: B, Bm and Kx* have one column per input, Kr* is m x m.
+        columns: tuple[int, ...] = (n,) if m == 1 else (n, m)
         shapes = {
             "plant.A": (self.plant.A, (n, n)),
-            "plant.b": (self.plant.b, (n,)),
+            "plant.b": (self.plant.b, columns),
             "plant.theta": (self.plant.theta, (p,)),
             "reference.Am": (self.reference.Am, (n, n)),
-            "reference.bm": (self.reference.bm, (n,)),
+            "reference.bm": (self.reference.bm, columns),
             "reference.initial_state": (self.reference.initial_state, (n,)),
-            "gains.kx": (self.gains.kx, (n,)),
+            "gains.kx": (self.gains.kx, columns),
             "initial_state": (self.initial_state, (n,)),
             "initial_estimate": (self.initial_estimate, (p,)),
         }
+        if m > 1:
+            shapes["gains.kr"] = (self.gains.kr, (m, m))
         for key, (value, shape) in shapes.items():
             _check_shape(value, key=key, shape=shape)
         kr = np.asarray(self.gains.kr)
-        if kr.shape != () or not np.isreal(kr) or not np.isfinite(kr):
+        if m == 1 and (kr.shape != () or not np.isreal(kr) or not np.isfinite(kr)):
             raise ScenarioError(f"gains.kr: expected a finite number, got {self.gains.kr!r}")
         gamma, _ = as_positive_definite(_square(self.gamma, "gamma", p), key="gamma", size=p)
         Q, _ = as_positive_definite(_square(self.Q, "Q", n), key="Q", size=n, allow_diagonal=False)
@@ -234,7 +238,8 @@ class Design:
             plant_arrays += ("declared_values",)
         set_field(self, "plant", _frozen_fields(self.plant, plant_arrays))
         set_field(self, "reference", _frozen_fields(self.reference, ("Am", "bm", "initial_state")))
-        set_field(self, "gains", _frozen_fields(self.gains, ("kx",)))
+        gain_arrays = ("kx",) if self.plant.n_inputs == 1 else ("kx", "kr")
+        set_field(self, "gains", _frozen_fields(self.gains, gain_arrays))
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         # Unpickled numpy arrays are writable again (a design sent to a sweep's workers).
@@ -267,13 +272,14 @@ class Design:
         P.setflags(write=False)
         return P
 
-    def control_law_terms(self) -> tuple[sympy.Expr, ...]:
+    def control_law_terms(self, channel: int = 0) -> tuple[sympy.Expr, ...]:
         """The terms of ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` in the lesson's order
         (section 3), zero terms left out; ``thetahat_i`` are symbols ``<theta_i>_hat``
-        (:func:`mrac_analysis.equations.control_law_terms`)."""
+        (:func:`mrac_analysis.equations.control_law_terms`); with several inputs, those of
+        input ``channel``."""
         from .equations import control_law_terms
 
-        return control_law_terms(self)
+        return control_law_terms(self, channel)
 
     def control_law(self) -> sympy.Expr:
         """``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` with ``thetahat_i`` symbols."""

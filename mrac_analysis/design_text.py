@@ -33,7 +33,8 @@ def design_rows(design: Design) -> list[tuple[str, str]]:
     """(label, text) rows: scenario, structure, reference model, gains, the control law
     ``u = kx*^T x + kr* r - h(x) - thetahat^T phi(x)`` in that order, law, run."""
     plant = design.plant
-    simulation = design.simulation
+    if plant.n_inputs > 1:
+        return _input_rows(design)
     title = f"{design.name}" + (f" — {design.title}" if design.title else "")
     rows = [
         ("scenario", title),
@@ -54,12 +55,7 @@ def design_rows(design: Design) -> list[tuple[str, str]]:
         ("command", f"r(t) = {to_text(design.reference.command)}"),
         ("gains", f"kx* = {numbers_text(design.gains.kx)}, kr* = {design.gains.kr:g}"),
         ("control", f"u = {terms_text(design.control_law_terms())}"),
-        ("law", f"{design.law.describe()}, Gamma = {numbers_text(design.gamma)}"),
-        (
-            "simulation",
-            f"dt = {simulation.dt:g}, t_final = {simulation.t_final:g}, "
-            f"method = {simulation.method}",
-        ),
+        *_run_rows(design),
     ]
     if plant.is_direct:
         gains = (
@@ -68,6 +64,61 @@ def design_rows(design: Design) -> list[tuple[str, str]]:
         )
         rows = rows[:2] + _direct_rows(design) + [gains if r[0] == "gains" else r for r in rows[5:]]
     return rows
+
+
+def _run_rows(design: Design) -> list[tuple[str, str]]:
+    """The law and simulation rows."""
+    simulation = design.simulation
+    return [
+        ("law", f"{design.law.describe()}, Gamma = {numbers_text(design.gamma)}"),
+        (
+            "simulation",
+            f"dt = {simulation.dt:g}, t_final = {simulation.t_final:g}, "
+            f"method = {simulation.method}",
+        ),
+    ]
+
+
+def _input_rows(design: Design) -> list[tuple[str, str]]:
+    """Several inputs: :func:`design_rows` with the inputs, ``Lambda``, the matrices and one
+    control law per input."""
+    plant = design.plant
+    gains = ", ".join(
+        f"{g} (true {v:g}, sign {'+' if s > 0 else '-'})" if g is not None else "1 (known)"
+        for g, v, s in zip(plant.input_gains, plant.Lambda, plant.gain_sign, strict=True)
+    )
+    theta = plant.theta.reshape(plant.n_inputs, -1)[:, : plant.n_theta].T
+    phi = ", ".join(to_text(r) for r in plant.regressor[: plant.n_theta]) or "none"
+    command = ", ".join(to_text(c) for c in design.reference.command)
+    inputs = ", ".join(u.name for u in plant.inputs)
+    title = f"{design.name}" + (f" — {design.title}" if design.title else "")
+    out = [
+        ("scenario", title),
+        ("states", f"x = [{', '.join(plant.state_names)}], inputs u = [{inputs}]"),
+        (
+            "parameters",
+            f"[{', '.join(plant.plant_parameter_names)}] "
+            f"(true {numbers_text(plant.parameter_values)})",
+        ),
+        ("input gain", f"Lambda = diag({gains}), B = {numbers_text(plant.b)}"),
+        ("adapts", f"{', '.join(plant.adapted)}; Phi = [{phi}], ideal Theta* = {numbers_text(theta)}"),
+        ("plant", f"A = {numbers_text(plant.A)} (true), h = [{', '.join(map(to_text, plant.h))}]"),
+        (
+            "reference",
+            f"Am = {numbers_text(design.reference.Am)}, Bm = {numbers_text(design.reference.bm)}",
+        ),
+        ("command", f"r(t) = [{command}]"),
+        (
+            "gains",
+            f"ideal Kx* = {numbers_text(design.gains.kx)}, Kr* = {numbers_text(design.gains.kr)} "
+            "(adapted)",
+        ),
+    ]
+    out += [
+        ("control", f"{u} = {terms_text(design.control_law_terms(j))}")
+        for j, u in enumerate(plant.inputs)
+    ]
+    return out + _run_rows(design)
 
 
 def _direct_rows(design: Design) -> list[tuple[str, str]]:

@@ -46,12 +46,13 @@ def tracking_error_symbols(design: Design) -> tuple[sympy.Symbol, ...]:
     return tuple(sympy.Symbol(f"e{i + 1}") for i in range(design.plant.n_states))
 
 
-def control_law_terms(design: Design) -> tuple[sympy.Expr, ...]:
+def control_law_terms(design: Design, channel: int = 0) -> tuple[sympy.Expr, ...]:
     """The terms of ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` in the lesson's order
-    (section 3), zero terms left out; ``thetahat_i`` are symbols ``<theta_i>_hat``."""
+    (section 3), zero terms left out; ``thetahat_i`` are symbols ``<theta_i>_hat``. With
+    several inputs, those of input ``channel``."""
     plant = design.plant
     if plant.is_direct:
-        return _direct_control_law_terms(design)
+        return _direct_control_law_terms(design, channel)
     r = sympy.Symbol("r")
     kx = [exact_number(float(k)) for k in design.gains.kx]
     terms = [k * x for k, x in zip(kx, plant.states, strict=True)]
@@ -60,14 +61,17 @@ def control_law_terms(design: Design) -> tuple[sympy.Expr, ...]:
     return tuple(term for term in terms if term != 0)
 
 
-def _direct_control_law_terms(design: Design) -> tuple[sympy.Expr, ...]:
+def _direct_control_law_terms(design: Design, channel: int) -> tuple[sympy.Expr, ...]:
     """``u = kx_hat^T x + kr_hat r - h(x, t) - Theta_hat^T Phi(x)``: the direct form's estimate
-    ``[Theta; kx; kr]`` times its regressor ``[Phi; -x; -r]``, in the lesson's term order."""
+    ``[Theta; kx; kr]`` times its regressor ``[Phi; -x; -r]``, in the lesson's term order (of
+    input ``channel``: its block of the estimate and its known term)."""
     plant = design.plant
-    hats = estimate_symbols(design)
+    width = len(plant.regressor)
+    hats = estimate_symbols(design)[channel * width : (channel + 1) * width]
     products = [-h * phi for h, phi in zip(hats, plant.regressor, strict=True)]
     _, start, stop = plant.block("theta")
-    ordered = [*products[stop:], -plant.h, *products[start:stop]]
+    known = plant.h[channel] if plant.n_inputs > 1 else plant.h
+    ordered = [*products[stop:], -known, *products[start:stop]]
     return tuple(term for term in ordered if term != 0)
 
 

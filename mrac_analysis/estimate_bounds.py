@@ -48,8 +48,12 @@ def estimate_bounds(
     plant: MatchedPlant, reference: ReferenceModel
 ) -> tuple[Float1D, Float1D] | None:
     """``(lower, upper)`` of the ideal estimate over the declared parameter box, or None when a
-    parameter is unbounded on a side (or the box has more than :data:`MAX_CORNERS` corners)."""
+    parameter is unbounded on a side (or the box has more than :data:`MAX_CORNERS` corners), and
+    with several inputs (a law's options have one channel's length, and the channels' boxes
+    differ: not derived yet)."""
     bounds = plant.bounds
+    if plant.n_inputs > 1:
+        return None
     if not bounds or not all(np.isfinite(lo) and np.isfinite(hi) for lo, hi in bounds):
         return None
     if not plant.is_direct:

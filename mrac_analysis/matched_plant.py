@@ -59,17 +59,33 @@ class MatchedPlant:
     declared_parameters: tuple[sympy.Symbol, ...] = ()
     declared_values: Float1D | None = None
     input_gain: sympy.Symbol | None = None
-    Lambda: float = 1.0
-    gain_sign: float = 1.0
+    Lambda: float | Float1D = 1.0
+    gain_sign: float | Float1D = 1.0
     blocks: tuple[tuple[str, int, int], ...] = ()
     unknown_A: np.ndarray | None = None
     bounds: tuple[tuple[float, float], ...] = ()
     symbolic_A: tuple[tuple[sympy.Expr, ...], ...] = ()
     symbolic_theta: tuple[sympy.Expr, ...] = ()
+    inputs: tuple[sympy.Symbol, ...] = ()
+    input_gains: tuple[sympy.Symbol | None, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.blocks:
             object.__setattr__(self, "blocks", (("theta", 0, len(self.parameters)),))
+        if not self.inputs:
+            object.__setattr__(self, "inputs", (self.input,))
+        if not self.input_gains:
+            object.__setattr__(self, "input_gains", (self.input_gain,))
+
+    @property
+    def n_inputs(self) -> int:
+        """Number of inputs ``m``. With several (the direct form of
+        :mod:`mrac_analysis.structure_inputs`) ``b`` is ``B`` (``n x m``), ``Lambda`` and
+        ``gain_sign`` hold one entry per input, ``h`` is the column of the ``m`` known terms,
+        ``regressor`` is the shared ``omega = [Phi; -x; -r]`` and ``parameters`` / ``theta``
+        are the ``m`` channels' estimates ``[Theta_j; kx_j; kr_j]`` one after the other (the
+        ``blocks`` give one channel's layout)."""
+        return len(self.inputs)
 
     @property
     def is_direct(self) -> bool:
@@ -127,6 +143,12 @@ class MatchedPlant:
     def sigma_direction(self) -> Float1D:
         """``B sgn(Lambda)``: ``sigma = e^T P B sgn(Lambda)`` (``b`` for a known gain)."""
         return self.b * self.gain_sign if self.is_direct else self.b
+
+    @property
+    def channel_width(self) -> int:
+        """Length of one input's estimate, which the law acts on (``len(regressor)``; the whole
+        estimate with one input)."""
+        return len(self.regressor)
 
     @property
     def n_states(self) -> int:

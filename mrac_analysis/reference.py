@@ -44,8 +44,8 @@ class ReferenceModel:
     """
 
     Am: Float2D
-    bm: Float1D
-    command: sympy.Expr
+    bm: Float1D | Float2D
+    command: sympy.Expr | sympy.ImmutableMatrix
     initial_state: Float1D
     table: CommandTable | None = None
 
@@ -60,11 +60,13 @@ class ReferenceModel:
         key: str = "reference_model",
         n_states: int | None = None,
         table: CommandTable | None = None,
+        n_inputs: int = 1,
     ) -> ReferenceModel:
         """Validate and build; raises :class:`ReferenceModelError` for a non-Hurwitz ``Am``.
 
         ``n_states``, when given, is the plant's order, which ``Am`` must match; ``table`` is a
-        tabulated command (then ``command`` is its placeholder).
+        tabulated command (then ``command`` is its placeholder). With ``n_inputs > 1``, ``bm``
+        is the ``n x m`` matrix ``Bm`` and ``command`` the column of the ``m`` commands.
         """
         A = as_matrix(Am, key=f"{key}.A")
         n = A.shape[0]
@@ -72,7 +74,15 @@ class ReferenceModel:
             raise ReferenceModelError(f"{key}.A: must be square, got shape {A.shape}")
         if n_states is not None and n != n_states:
             raise ReferenceModelError(f"{key}.A: is {n}x{n} but the plant has {n_states} states")
-        b = as_vector(_one_column(bm, key=f"{key}.B"), key=f"{key}.B", length=n)
+        if n_inputs > 1:
+            b = as_matrix(bm, key=f"{key}.B")
+            if b.shape != (n, n_inputs):
+                raise ReferenceModelError(
+                    f"{key}.B: must be {n} x {n_inputs} (one column per input), got shape "
+                    f"{b.shape}"
+                )
+        else:
+            b = as_vector(_one_column(bm, key=f"{key}.B"), key=f"{key}.B", length=n)
         x0 = (
             np.zeros(n)
             if initial_state is None
@@ -102,7 +112,8 @@ class ReferenceModel:
         import control  # lazy: costs about a second
 
         n = self.n_states
-        return control.ss(self.Am, self.bm.reshape(n, 1), np.eye(n), np.zeros((n, 1)))
+        B = self.bm.reshape(n, -1)
+        return control.ss(self.Am, B, np.eye(n), np.zeros((n, B.shape[1])))
 
     @classmethod
     def from_state_space(cls, system: Any, command: sympy.Expr, **kwargs: Any) -> ReferenceModel:
@@ -136,10 +147,12 @@ def _one_column(value: Any, *, key: str) -> Any:
 
 @dataclass(frozen=True)
 class IdealGains:
-    """Ideal gains solving ``A + b kx^T = Am`` and ``b kr = bm`` (lesson section 3)."""
+    """Ideal gains solving ``A + b kx^T = Am`` and ``b kr = bm`` (lesson section 3); with
+    several inputs ``Kx*`` (``n x m``) and ``Kr*`` (``m x m``) of ``A + B Lambda Kx^T = Am``,
+    ``B Lambda Kr^T = Bm``."""
 
-    kx: Float1D
-    kr: float
+    kx: Float1D | Float2D
+    kr: float | Float2D
 
 
 def ideal_gains(A: Float2D, b: Float1D, model: ReferenceModel) -> IdealGains:

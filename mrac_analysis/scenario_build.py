@@ -33,7 +33,7 @@ from .design import TIME, Design
 from .estimate_bounds import design_box
 from .exceptions import ScenarioError
 from .laws import LAWS, law_from_options
-from .reference import ReferenceModel, ideal_gains
+from .reference import IdealGains, ReferenceModel, ideal_gains
 from .scenario_direct import DIRECT_KEYS, direct_adaptation
 from .scenario_source import (
     BUILTIN_SCENARIOS,
@@ -61,6 +61,7 @@ from .scenario_tables import (
 )
 from .schema import TABLES, check_keys, set_key, table_keys
 from .structure_direct import with_ideal_gains
+from .structure_inputs import matching_gains, with_ideal_input_gains
 from .validation import as_positive_definite, as_text, as_vector, describe
 
 __all__ = [
@@ -139,7 +140,9 @@ def _build(document: Mapping[str, Any]) -> Design:
 
     command_t = table_of(doc, "command", required=True)
     check_table("command", command_t)
-    r_expr, command_table = command_from_table(command_t, symbols=all_symbols)
+    r_expr, command_table = command_from_table(
+        command_t, symbols=all_symbols, n_inputs=plant.n_inputs
+    )
 
     ref_t = table_of(doc, "reference_model", required=True)
     check_table("reference_model", ref_t)
@@ -150,8 +153,13 @@ def _build(document: Mapping[str, Any]) -> Design:
         initial_state=ref_t.get("initial_state"),
         n_states=n,
         table=command_table,
+        n_inputs=plant.n_inputs,
     )
-    if plant.is_direct:
+    if plant.n_inputs > 1:
+        Kx, Kr = matching_gains(plant.A, plant.input_column, reference.Am, reference.bm)
+        plant = with_ideal_input_gains(plant, Kx, Kr)
+        gains = IdealGains(kx=Kx, kr=Kr)
+    elif plant.is_direct:
         # The ideal adaptive gains solve A + B Lambda kx*^T = Am, B Lambda kr* = bm with the
         # true A and Lambda; they are the targets of the kx, kr blocks of the estimate.
         gains = ideal_gains(plant.A, plant.input_column, reference)
@@ -202,10 +210,14 @@ def _build(document: Mapping[str, Any]) -> Design:
             f"form; this plant's input gain b = {plant.b.tolist()} is known (declare the gain as "
             "a parameter with a known sign to use it)"
         )
-    law.pack(p)  # validates option lengths against p, naming the option (e.g. adaptation.lower)
+    # With several inputs the law acts on each channel's estimate [Theta_j; kx_j; kr_j] alike,
+    # so its options have one channel's length.
+    width = p // plant.n_inputs
+    law.pack(width)  # validates option lengths, naming the option (e.g. adaptation.lower)
     check_initial = getattr(law, "check_initial", None)
     if check_initial is not None:
-        check_initial(theta0)
+        for j in range(plant.n_inputs):
+            check_initial(theta0[j * width : (j + 1) * width])
 
     uncertainty = uncertainty_from_table(
         table_of(doc, "uncertainty", required=False), states=states, n=n, symbols=all_symbols
@@ -221,7 +233,13 @@ def _build(document: Mapping[str, Any]) -> Design:
     check_command_jumps(reference, simulation.dt, simulation.t_final, TIME)
     actuator = actuator_from_table(table_of(doc, "actuator", required=False))
     normalised = normalised_document(
-        doc, name=name, title=title, n=n, p=plant.n_theta, direct=plant.is_direct
+        doc,
+        name=name,
+        title=title,
+        n=n,
+        p=plant.n_theta,
+        direct=plant.is_direct,
+        m=plant.n_inputs,
     )
     return Design(
         name=name,

@@ -16,7 +16,7 @@ import scipy.linalg
 from ._typing import Float1D, Float2D
 from .exceptions import ScenarioError
 from .structure import MatchedPlant
-from .validation import as_number, as_positive_definite, as_vector
+from .validation import as_matrix, as_number, as_positive_definite, as_vector
 
 __all__ = ["DIRECT_KEYS", "direct_adaptation", "gamma_changes"]
 
@@ -36,7 +36,7 @@ def direct_adaptation(
 ) -> tuple[Float2D, Float1D]:
     """The direct form's ``Gamma = blockdiag(Gamma_theta, Gamma_x, Gamma_r)`` and initial
     estimate ``[Theta(0); kx(0); kr(0)]`` from the ``[adaptation]`` table (notes appended)."""
-    n, p_theta = plant.n_states, plant.n_theta
+    n, p_theta, m = plant.n_states, plant.n_theta, plant.n_inputs
     blocks = []
     if p_theta:
         if "gamma" not in table:
@@ -53,10 +53,11 @@ def direct_adaptation(
             "adaptation.gamma: the plant has no nonlinear term Theta^T Phi to adapt (only kx and "
             "kr adapt here); remove gamma, or use gamma_x and gamma_r"
         )
-    for key, size, what in (("gamma_x", n, "kx, the state gain"), ("gamma_r", 1, "kr")):
+    for key, size, what in (("gamma_x", n, "kx, the state gain"), ("gamma_r", m, "kr")):
         if key not in table:
             raise ScenarioError(
-                f"adaptation.{key}: required: the input gain {plant.input_gain} is unknown, so "
+                f"adaptation.{key}: required: the input gain "
+                f"{', '.join(str(g) for g in plant.input_gains if g is not None)} is unknown, so "
                 f"{what} adapts (give {size} positive entries, its diagonal, or the matrix)"
             )
         value = _scalar_or_list(table[key], key=f"adaptation.{key}")
@@ -65,6 +66,8 @@ def direct_adaptation(
         if note:
             notes.append(note)
     gamma_full = scipy.linalg.block_diag(*blocks)
+    if m > 1:
+        return _initial_channels(table, plant, np.kron(np.eye(m), gamma_full))
     theta0 = np.zeros(0)
     if p_theta or table.get("initial_estimate", []) != []:
         theta0 = as_vector(
@@ -79,6 +82,30 @@ def direct_adaptation(
         length=1,
     )
     return np.asarray(gamma_full, dtype=np.float64), np.concatenate([theta0, kx0, kr0])
+
+
+def _initial_channels(
+    table: Mapping[str, Any], plant: MatchedPlant, gamma: Float2D
+) -> tuple[Float2D, Float1D]:
+    """Several inputs: the gain of the ``m`` channels ``[Theta_j; kx_j; kr_j]`` (one
+    ``blockdiag(Gamma_theta, Gamma_x, Gamma_r)`` each) and their initial estimates, from
+    ``initial_estimate`` (``k x m``), ``initial_kx`` (``n x m``) and ``initial_kr`` (``m x m``),
+    column ``j`` for input ``j``; zeros by default."""
+    n, k, m = plant.n_states, plant.n_theta, plant.n_inputs
+    parts = []
+    for key, rows in (("initial_estimate", k), ("initial_kx", n), ("initial_kr", m)):
+        if key not in table:
+            parts.append(np.zeros((rows, m)))
+            continue
+        matrix = as_matrix(table[key], key=f"adaptation.{key}") if rows else np.zeros((0, m))
+        if matrix.shape != (rows, m):
+            raise ScenarioError(
+                f"adaptation.{key}: must be {rows} x {m} (one column per input), got shape "
+                f"{matrix.shape}"
+            )
+        parts.append(matrix)
+    stacked = np.vstack(parts)
+    return np.asarray(gamma, dtype=np.float64), stacked.T.reshape(-1).astype(np.float64)
 
 
 def gamma_changes(plant: MatchedPlant, gamma: Float2D) -> dict[str, Any]:

@@ -51,6 +51,8 @@ taken as rounding of the division; anything larger is refused (see ``_whole_step
 MAX_EXPANDED_TERMS = 256
 """Most terms a plant equation may multiply out to: the structure analysis expands and simplifies
 every equation, and ``(x1 + x2 + 1)**64`` (2145 terms) would keep it busy for many minutes."""
+MAX_INPUTS = 16
+"""Most inputs a scenario may declare (the work of the structure analysis grows with them)."""
 MAX_SEED = 2**64 - 1
 """Largest random seed (``uncertainty.noise.seed``, ``sweep --seed``): 64 bits, as many as the
 generator's state is seeded from in practice, and always printable in the scenario's JSON."""
@@ -113,10 +115,29 @@ def command_expression(value: Any, *, key: str, symbols: Mapping[str, sympy.Symb
 
 
 def command_from_table(
-    table: Mapping[str, Any], *, symbols: Mapping[str, sympy.Symbol]
+    table: Mapping[str, Any], *, symbols: Mapping[str, sympy.Symbol], n_inputs: int = 1
 ) -> tuple[sympy.Expr, CommandTable | None]:
     """The checked ``[command]`` table: ``(r(t), None)`` for a formula, ``(table(t), table)`` for
-    a tabulated command (``table(t)`` is a placeholder the kernel never prints)."""
+    a tabulated command (``table(t)`` is a placeholder the kernel never prints). With several
+    inputs ``r`` is a list of one formula per input, returned as a column matrix."""
+    if n_inputs > 1:
+        if "t" in table or "table" in table:
+            raise ScenarioError(
+                f"command: a tabulated command drives one input; this plant has {n_inputs} "
+                f"inputs: give r as a list of {n_inputs} formulas of t"
+            )
+        listed = required("command", table, "r")
+        if not isinstance(listed, list) or len(listed) != n_inputs:
+            raise ScenarioError(
+                f"command.r: the plant has {n_inputs} inputs, so r is a list of {n_inputs} "
+                f"formulas of t (one command per input), got {describe(listed)}"
+            )
+        return sympy.ImmutableMatrix(
+            [
+                command_expression(v, key=f"command.r[{k}]", symbols=symbols)
+                for k, v in enumerate(listed)
+            ]
+        ), None
     tabulated = table_from_command(table)
     if tabulated is not None:
         return sympy.Function("table")(TIME), tabulated
@@ -178,7 +199,7 @@ def plant_from_table(
         check_identifier(s, key=f"plant.states[{i}]")
         for i, s in enumerate(string_list(required("plant", plant_t, "states"), key="plant.states"))
     ]
-    input_name = _input_name(plant_t)
+    input_names = _input_names(plant_t)
     params_raw = required("plant", plant_t, "parameters")
     if not isinstance(params_raw, dict) or not params_raw:
         raise ScenarioError(
@@ -192,7 +213,10 @@ def plant_from_table(
         param_values[name], param_bounds[name] = parameter_entry(v, key=f"plant.parameters.{k}")
     declared = [
         *((name, f"plant.states[{i}]") for i, name in enumerate(state_names)),
-        (input_name, "plant.input"),
+        *(
+            (name, "plant.input" if "inputs" not in plant_t else f"plant.inputs[{i}]")
+            for i, name in enumerate(input_names)
+        ),
         *((name, f"plant.parameters.{name}") for name in param_values),
     ]
     seen: dict[str, str] = {}
@@ -214,9 +238,9 @@ def plant_from_table(
         limits_from_table(simulation_t if isinstance(simulation_t, Mapping) else {}),
     )
     states = [sympy.Symbol(s, real=True) for s in state_names]
-    u = sympy.Symbol(input_name, real=True)
+    inputs = [sympy.Symbol(name, real=True) for name in input_names]
     thetas = {sympy.Symbol(k, real=True): v for k, v in param_values.items()}
-    plant_symbols = {s.name: s for s in (*states, u, *thetas)}
+    plant_symbols = {s.name: s for s in (*states, *inputs, *thetas)}
     all_symbols = {**plant_symbols, "t": TIME}
     equations_text = string_list(required("plant", plant_t, "equations"), key="plant.equations")
     n = len(states)
@@ -238,27 +262,27 @@ def plant_from_table(
         equations.append(expr)
     x0 = as_vector(plant_t.get("initial_state", [0.0] * n), key="plant.initial_state", length=n)
     bounds = {sympy.Symbol(k, real=True): v for k, v in param_bounds.items()}
+    u = inputs[0] if len(inputs) == 1 else inputs
     plant = analyse_structure(states, u, thetas, equations, bounds=bounds, time=TIME)
     return plant, all_symbols, x0
 
 
-def _input_name(plant_t: Mapping[str, Any]) -> str:
-    """The one input's name, from ``input = "u"`` or ``inputs = ["u"]``."""
+def _input_names(plant_t: Mapping[str, Any]) -> list[str]:
+    """The inputs' names, from ``input = "u"`` or ``inputs = ["u1", "u2"]``."""
     if "inputs" in plant_t and "input" in plant_t:
         raise ScenarioError(
             "plant.inputs: give either 'input' (one name) or 'inputs' (a list), not both"
         )
     if "inputs" not in plant_t:
-        return check_identifier(
-            string(plant_t.get("input", "u"), key="plant.input"), key="plant.input"
-        )
+        return [
+            check_identifier(string(plant_t.get("input", "u"), key="plant.input"), key="plant.input")
+        ]
     names = string_list(plant_t["inputs"], key="plant.inputs")
-    if len(names) != 1:
+    if not names or len(names) > MAX_INPUTS:
         raise ScenarioError(
-            f"plant.inputs: this version handles one input, got {len(names)} "
-            f"({', '.join(quote(n) for n in names[:5])}); several inputs are not supported yet"
+            f"plant.inputs: give 1 to {MAX_INPUTS} input names, got {len(names)}"
         )
-    return check_identifier(names[0], key="plant.inputs[0]")
+    return [check_identifier(name, key=f"plant.inputs[{i}]") for i, name in enumerate(names)]
 
 
 def whole_steps(value: float, dt: float, *, key: str, steps_word: str) -> int:
@@ -407,7 +431,14 @@ def actuator_from_table(table: dict[str, Any]) -> Actuator:
 
 
 def normalised_document(
-    doc: Mapping[str, Any], *, name: str, title: str, n: int, p: int, direct: bool = False
+    doc: Mapping[str, Any],
+    *,
+    name: str,
+    title: str,
+    n: int,
+    p: int,
+    direct: bool = False,
+    m: int = 1,
 ) -> dict[str, Any]:
     """A JSON-ready copy of the document with the defaults made explicit."""
     out: dict[str, Any] = copy.deepcopy(
@@ -421,8 +452,14 @@ def normalised_document(
     out["reference_model"].setdefault("initial_state", [0.0] * n)
     out["adaptation"].setdefault("law", "gradient")
     out["adaptation"].setdefault("Q", np.eye(n).tolist())
-    out["adaptation"].setdefault("initial_estimate", [0.0] * p)
-    if direct:
+    if m > 1:  # one column per input
+        if p:
+            out["adaptation"].setdefault("initial_estimate", [[0.0] * m for _ in range(p)])
+        out["adaptation"].setdefault("initial_kx", [[0.0] * m for _ in range(n)])
+        out["adaptation"].setdefault("initial_kr", [[0.0] * m for _ in range(m)])
+    else:
+        out["adaptation"].setdefault("initial_estimate", [0.0] * p)
+    if direct and m == 1:
         out["adaptation"].setdefault("initial_kx", [0.0] * n)
         out["adaptation"].setdefault("initial_kr", 0.0)
     out["simulation"].setdefault("method", "rk4")

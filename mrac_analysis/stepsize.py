@@ -231,12 +231,15 @@ def check_reference_step(Am: Float2D, dt: float, t_final: float) -> None:
 
 def adaptation_loop_matrix(Am: Float2D, b: Float1D, Pb: Float1D, g: float) -> Float2D:
     """``[[Am, -b], [g (P b)^T, 0]]``: the error and adaptation loops linearised at
-    ``g = phi^T Gamma phi`` (module docstring)."""
+    ``g = phi^T Gamma phi`` (module docstring); with several inputs ``b`` and ``P b`` are
+    ``n x m`` (one adaptation loop per input)."""
     n = Am.shape[0]
-    J = np.zeros((n + 1, n + 1))
+    B = np.asarray(b, dtype=float).reshape(n, -1)
+    m = B.shape[1]
+    J = np.zeros((n + m, n + m))
     J[:n, :n] = Am
-    J[:n, n] = -np.asarray(b, dtype=float)
-    J[n, :n] = g * np.asarray(Pb, dtype=float)
+    J[:n, n:] = -B
+    J[n:, :n] = g * np.asarray(Pb, dtype=float).reshape(n, m).T
     return J
 
 

@@ -20,13 +20,14 @@ import sympy
 from .exceptions import NotLinearInParametersError, StructureError, UnmatchedUncertaintyError
 from .matched_plant import MatchedPlant, as_float, exact_number, is_zero, same_function
 from .structure_direct import analyse_direct
+from .structure_inputs import analyse_inputs, as_matched_plant
 
 __all__ = ["MatchedPlant", "analyse_structure", "as_float", "exact_number", "same_function"]
 
 
 def analyse_structure(
     states: Sequence[sympy.Symbol],
-    input_symbol: sympy.Symbol,
+    input_symbol: sympy.Symbol | Sequence[sympy.Symbol],
     parameters: Mapping[sympy.Symbol, float],
     equations: Sequence[sympy.Expr],
     *,
@@ -44,8 +45,9 @@ def analyse_structure(
     ----------
     states : sequence of sympy.Symbol
         The state symbols ``x1 .. xn``.
-    input_symbol : sympy.Symbol
-        The control input ``u``.
+    input_symbol : sympy.Symbol or sequence of sympy.Symbol
+        The control input ``u``; with several inputs the plant is analysed in the direct form
+        of :mod:`mrac_analysis.structure_inputs`.
     parameters : mapping of sympy.Symbol to float
         Unknown parameters and their true values.
     equations : sequence of sympy.Expr
@@ -67,6 +69,20 @@ def analyse_structure(
         The input enters nonlinearly or through a state-dependent gain, or does not enter at all.
     """
     xs = tuple(states)
+    if not isinstance(input_symbol, sympy.Symbol):
+        inputs = tuple(input_symbol)
+        if len(inputs) > 1:
+            analysis = analyse_inputs(
+                xs,
+                inputs,
+                parameters,
+                equations,
+                bounds=bounds or {},
+                time=time if time is not None else sympy.Symbol("t", real=True),
+                key=key,
+            )
+            return as_matched_plant(analysis, equations, parameters, bounds or {})
+        input_symbol = inputs[0]
     u = input_symbol
     thetas = tuple(parameters)
     n = len(xs)

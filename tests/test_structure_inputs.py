@@ -67,7 +67,7 @@ def test_the_ideal_gains_solve_the_matching_equations():
     plant = _aircraft()
     Am = np.array([[-0.3, 0.05, -1.0], [-1.0, -4.0, 0.0], [2.0, 0.0, -3.0]])
     Bm = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 3.0]])
-    Kx, Kr = matching_gains(plant, Am, Bm)
+    Kx, Kr = matching_gains(plant.A, plant.B * plant.Lambda, Am, Bm)
     # Independently: (B Lambda)_R Kx^T = (Am - A)_R on the reached rows R = (p, r); the beta
     # row matches by construction. 1e-12: two 2x2 solves of entries of order 10.
     BL = B_TRUE[1:] * [0.7, 0.5]
@@ -77,9 +77,9 @@ def test_the_ideal_gains_solve_the_matching_equations():
     bad_Am = Am.copy()
     bad_Am[0, 0] = -1.0  # the sideslip row no input reaches
     with pytest.raises(MatchingError, match=r"reference_model.A: .*rows \[0\]"):
-        matching_gains(plant, bad_Am, Bm)
+        matching_gains(plant.A, plant.B * plant.Lambda, bad_Am, Bm)
     with pytest.raises(MatchingError, match=r"reference_model\.B"):
-        matching_gains(plant, Am, np.array([[1.0, 0.0], [4.0, 0.0], [0.0, 3.0]]))
+        matching_gains(plant.A, plant.B * plant.Lambda, Am, np.array([[1.0, 0.0], [4.0, 0.0], [0.0, 3.0]]))
 
 
 def test_one_input_gives_what_the_one_input_analysis_gives_on_wing_rock():

@@ -72,6 +72,37 @@ def controller(x, t, calls, zs, Pb, kx, kr, r, phi, e):
     return u_cmd, sigma
 
 
+@njit(error_model="numpy")
+def controller_inputs(x, t, calls, zs, Pb, r, phi, e, h, u_cmd, sigma):
+    """Several inputs (``N_INPUTS > 1``, the direct form): the controller of every input ``c``,
+    ``u_c = -h_c(x, t) - w_c^T omega`` with ``w_c`` the c-th block of the estimate in ``zs``
+    and ``omega = [Phi; -x; -r]`` (into ``phi``), and ``sigma_c = e^T (P B sgn(Lambda))_c``
+    (``Pb`` row-major, one entry per state and input); fills ``phi``, ``e``, ``h``,
+    ``u_cmd`` and ``sigma``."""
+    n = N_STATES
+    p = N_PARAMS
+    regressor(x, r, t, calls, phi, h)
+    for i in range(n):
+        e[i] = x[i] - zs[n + i]
+    for c in range(N_INPUTS):
+        s = 0.0
+        for i in range(n):
+            s += e[i] * Pb[i * N_INPUTS + c]
+        sigma[c] = s
+        u = -h[c]
+        for j in range(p):
+            u -= zs[2 * n + c * p + j] * phi[j]
+        u_cmd[c] = u
+
+
+@njit(error_model="numpy")
+def clip_inputs(u_cmd, limit, u):
+    """Several inputs: ``u`` is ``u_cmd`` clipped to ``+-limit`` entry by entry."""
+    for c in range(N_INPUTS):
+        v = u_cmd[c]
+        u[c] = limit if v > limit else (-limit if v < -limit else v)
+
+
 @njit(cache=True, error_model="numpy")
 def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
     """The closed loop: integrate ``n_steps`` fixed steps from ``z0``.
@@ -94,8 +125,10 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
         raise ValueError("kernel inputs do not match the structure this kernel was compiled for")
     n = N_STATES
     p = N_PARAMS
+    # The estimate: p entries per input (N_INPUTS > 1: one block [Theta_c; kx_c; kr_c] each).
+    pw = p * N_INPUTS
     # A law with filters (K_FILTER: the MIT rule) adds N_FILTER states to [x, xm, thetahat].
-    m = 2 * n + p + N_FILTER
+    m = 2 * n + pw + N_FILTER
     z = np.zeros(m)
     for i in range(m):
         z[i] = z0[i]
@@ -119,6 +152,20 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
         state[i] = law_state0[i]
     calls = np.zeros(N_CALLS)
     meas_calls = np.zeros(N_CALLS)
+    # Several inputs (N_INPUTS > 1; numba prunes every use for one input): per input the
+    # command (memo, sample, stage), known term, control, command and sigma at the sample and at
+    # the stage, and sigma at the sample for the law's post_step.
+    rm_v = np.zeros(N_INPUTS)
+    r_v = np.zeros(N_INPUTS)
+    rs_v = np.zeros(N_INPUTS)
+    h_v = np.zeros(N_INPUTS)
+    u_v = np.zeros(N_INPUTS)
+    ucmd_v = np.zeros(N_INPUTS)
+    sigma_v = np.zeros(N_INPUTS)
+    us_v = np.zeros(N_INPUTS)
+    ucmds_v = np.zeros(N_INPUTS)
+    sigmas_v = np.zeros(N_INPUTS)
+    sigma_k_v = np.zeros(N_INPUTS)
     # The command is reused when its time repeats bitwise (RK4 evaluates the midpoint twice,
     # and a step's end is often exactly the next step's start).
     t_memo = np.nan
@@ -162,14 +209,40 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                 starts_on_jump = jump_steps[jump_next] == k
                 ends_on_jump = jump_steps[jump_next] == k + 1
         if starts_on_jump:
-            r_memo = command(t + jump_shift)
+            if N_INPUTS == 1:
+                r_memo = command(t + jump_shift)
+            else:
+                commands(t + jump_shift, rm_v)
             t_memo = t
         elif t != t_memo:
-            r_memo = command(t)
+            if N_INPUTS == 1:
+                r_memo = command(t)
+            else:
+                commands(t, rm_v)
             t_memo = t
         r = r_memo
+        for c in range(N_INPUTS if N_INPUTS > 1 else 0):
+            r_v[c] = rm_v[c]
         model_calls(z, calls)
-        if not K_SAMPLED or k % sample_ratio == 0:
+        if N_INPUTS > 1:
+            # Several inputs (RK4 only): every input's control at the sample.
+            if K_HAS_NOISE:
+                for i in range(n):
+                    xmeas[i] = z[i] + noise[noise_row, i]
+                model_calls(xmeas, meas_calls)
+                controller_inputs(xmeas, t, meas_calls, z, Pb, r_v, phi, e, h_v, ucmd_v, sigma_v)
+            else:
+                controller_inputs(z, t, calls, z, Pb, r_v, phi, e, h_v, ucmd_v, sigma_v)
+            clip_inputs(ucmd_v, limit, u_v)
+            if K_LAW_POST:
+                for i in range(n):
+                    x_seen[i] = xmeas[i] if K_HAS_NOISE else z[i]
+                    e_k[i] = e[i]
+                for j in range(p):
+                    phi_k[j] = phi[j]
+                for c in range(N_INPUTS):
+                    sigma_k_v[c] = sigma_v[c]
+        elif not K_SAMPLED or k % sample_ratio == 0:
             if K_HAS_NOISE:
                 for i in range(n):
                     xmeas[i] = z[i] + noise[noise_row, i]
@@ -251,7 +324,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             d = z[i] - z[n + i]
             e2 += d * d
         th2 = 0.0
-        for j in range(p):
+        for j in range(pw):
             th2 += z[2 * n + j] * z[2 * n + j]
         th_norm = math.sqrt(th2)
         # sqrt is correctly rounded and monotone: sqrt(max e2) == max sqrt(e2) exactly.
@@ -260,11 +333,19 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
         if k > 0:
             int_e2 += 0.5 * dt * (e2 + prev_e2)
         prev_e2 = e2
-        if abs(u) > peak_u:
-            peak_u = abs(u)
+        saturated = u != u_cmd
+        if N_INPUTS == 1:
+            if abs(u) > peak_u:
+                peak_u = abs(u)
+        else:
+            saturated = False
+            for c in range(N_INPUTS):
+                if abs(u_v[c]) > peak_u:
+                    peak_u = abs(u_v[c])
+                saturated = saturated or u_v[c] != ucmd_v[c]
         if th_norm > max_theta:
             max_theta = th_norm
-        if k < n_steps and u != u_cmd:
+        if k < n_steps and saturated:
             time_sat += dt
         if k >= half:
             fit_n += 1.0
@@ -276,10 +357,18 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             rec_t[n_rec] = t
             for i in range(m):
                 rec_z[n_rec, i] = z[i]
-            rec_aux[n_rec, AUX_U] = u
-            rec_aux[n_rec, AUX_U_CMD] = u_cmd
-            rec_aux[n_rec, AUX_SIGMA] = sigma
-            rec_aux[n_rec, AUX_R] = r
+            if N_INPUTS == 1:
+                rec_aux[n_rec, AUX_U] = u
+                rec_aux[n_rec, AUX_U_CMD] = u_cmd
+                rec_aux[n_rec, AUX_SIGMA] = sigma
+                rec_aux[n_rec, AUX_R] = r
+            else:
+                # One column per input for each AUX_* signal, in blocks of N_INPUTS.
+                for c in range(N_INPUTS):
+                    rec_aux[n_rec, AUX_U * N_INPUTS + c] = u_v[c]
+                    rec_aux[n_rec, AUX_U_CMD * N_INPUTS + c] = ucmd_v[c]
+                    rec_aux[n_rec, AUX_SIGMA * N_INPUTS + c] = sigma_v[c]
+                    rec_aux[n_rec, AUX_R * N_INPUTS + c] = r_v[c]
             n_rec += 1
         if k == n_steps:
             break
@@ -296,19 +385,46 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             if s == 0:
                 for i in range(m):
                     ztmp[i] = z[i]
+                for c in range(N_INPUTS if N_INPUTS > 1 else 0):
+                    rs_v[c] = r_v[c]
+                    us_v[c] = u_v[c]
+                    ucmds_v[c] = ucmd_v[c]
+                    sigmas_v[c] = sigma_v[c]
             else:
                 step = RK4_NODES[s] * dt
                 for i in range(m):
                     ztmp[i] = z[i] + step * kd[i]
                 if K_CMD_JUMPS and ends_on_jump and s == 3:
-                    r_stage = command(ts_stage - jump_shift)
+                    if N_INPUTS == 1:
+                        r_stage = command(ts_stage - jump_shift)
+                    else:
+                        commands(ts_stage - jump_shift, rs_v)
                 else:
                     if ts_stage != t_memo:
-                        r_memo = command(ts_stage)
+                        if N_INPUTS == 1:
+                            r_memo = command(ts_stage)
+                        else:
+                            commands(ts_stage, rm_v)
                         t_memo = ts_stage
                     r_stage = r_memo
+                    for c in range(N_INPUTS if N_INPUTS > 1 else 0):
+                        rs_v[c] = rm_v[c]
                 model_calls(ztmp, calls)
-                if not K_SAMPLED:
+                if N_INPUTS > 1:
+                    if K_HAS_NOISE:
+                        for i in range(n):
+                            xmeas[i] = ztmp[i] + noise[noise_row, i]
+                        model_calls(xmeas, meas_calls)
+                        controller_inputs(
+                            xmeas, ts_stage, meas_calls, ztmp, Pb, rs_v, phi, e, h_v, ucmds_v,
+                            sigmas_v,
+                        )
+                    else:
+                        controller_inputs(
+                            ztmp, ts_stage, calls, ztmp, Pb, rs_v, phi, e, h_v, ucmds_v, sigmas_v
+                        )
+                    clip_inputs(ucmds_v, limit, us_v)
+                elif not K_SAMPLED:
                     if K_HAS_NOISE:
                         for i in range(n):
                             xmeas[i] = ztmp[i] + noise[noise_row, i]
@@ -325,18 +441,62 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                         if ucmd_stage > limit
                         else (-limit if ucmd_stage < -limit else ucmd_stage)
                     )
-            plant_rhs(ztmp, u_stage, theta, ts_stage, calls, kd)
+            if N_INPUTS == 1:
+                plant_rhs(ztmp, u_stage, theta, ts_stage, calls, kd)
+            else:
+                plant_rhs(ztmp, us_v, theta, ts_stage, calls, kd)
             for i in range(n):
-                model = bm[i] * r_stage
+                if N_INPUTS == 1:
+                    model = bm[i] * r_stage
+                else:
+                    model = 0.0
+                    for c in range(N_INPUTS):
+                        model += bm[i * N_INPUTS + c] * rs_v[c]
                 for q in range(n):
                     model += Am[i, q] * ztmp[n + q]
                 if K_SAT_MODE == SAT_HEDGE:
-                    model += b[i] * (u_stage - ucmd_stage)
+                    if N_INPUTS == 1:
+                        model += b[i] * (u_stage - ucmd_stage)
+                    else:
+                        for c in range(N_INPUTS):
+                            model += b[i * N_INPUTS + c] * (us_v[c] - ucmds_v[c])
                 kd[n + i] = model
             if K_FILTER and not K_SAMPLED:
                 for j in range(N_FILTER):
-                    filt[j] = ztmp[2 * n + p + j]
-            if not K_SAMPLED and not (K_SAT_MODE == SAT_FREEZE and u_stage != ucmd_stage):
+                    filt[j] = ztmp[2 * n + pw + j]
+            if N_INPUTS > 1:
+                # Each input's block runs the law with its own sigma_c (the same Gamma); a
+                # frozen input's block holds still while that input saturates.
+                x_stage = xmeas if K_HAS_NOISE else ztmp
+                for c in range(N_INPUTS):
+                    off = 2 * n + c * p
+                    if K_SAT_MODE == SAT_FREEZE and us_v[c] != ucmds_v[c]:
+                        for j in range(p):
+                            kd[off + j] = 0.0
+                        continue
+                    for j in range(p):
+                        theta_hat[j] = ztmp[off + j]
+                    law_update(
+                        LawContext(
+                            ts_stage,
+                            x_stage,
+                            rs_v[c],
+                            us_v[c],
+                            e,
+                            sigmas_v[c],
+                            phi,
+                            theta_hat,
+                            state,
+                            gamma,
+                            law_params,
+                            dt,
+                            filt,
+                        ),
+                        thdot,
+                    )
+                    for j in range(p):
+                        kd[off + j] = thdot[j]
+            elif not K_SAMPLED and not (K_SAT_MODE == SAT_FREEZE and u_stage != ucmd_stage):
                 for j in range(p):
                     theta_hat[j] = ztmp[2 * n + j]
                 # x is the state the controller saw at this stage; K_HAS_NOISE is a constant,
@@ -386,7 +546,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                     fdot,
                 )
                 for j in range(N_FILTER):
-                    kd[2 * n + p + j] = 0.0 if K_SAMPLED else fdot[j]
+                    kd[2 * n + pw + j] = 0.0 if K_SAMPLED else fdot[j]
             if s == 0:
                 for i in range(m):
                     acc[i] = kd[i]
@@ -396,7 +556,31 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                     acc[i] = acc[i] + weight * kd[i]
         for i in range(m):
             z[i] = z[i] + (dt / 6.0) * acc[i]
-        if not K_SAMPLED and K_LAW_POST:
+        if N_INPUTS > 1 and K_LAW_POST:
+            for c in range(N_INPUTS):
+                off = 2 * n + c * p
+                for j in range(p):
+                    theta_hat[j] = z[off + j]
+                law_post(
+                    LawContext(
+                        t,
+                        x_seen,
+                        r_v[c],
+                        u_v[c],
+                        e_k,
+                        sigma_k_v[c],
+                        phi_k,
+                        theta_hat,
+                        state,
+                        gamma,
+                        law_params,
+                        dt,
+                        filt,
+                    )
+                )
+                for j in range(p):
+                    z[off + j] = theta_hat[j]
+        elif not K_SAMPLED and K_LAW_POST:
             for j in range(p):
                 theta_hat[j] = z[2 * n + j]
             # The law's step: the sample the RK4 step started from, the estimate after it.

@@ -17,7 +17,7 @@ def batch_member(j, BATCH_INPUTS, final, metrics, status):
     m = z0.shape[1]
     rec_t = np.zeros(2)
     rec_z = np.zeros((2, m))
-    rec_aux = np.zeros((2, N_AUX))
+    rec_aux = np.zeros((2, N_AUX * N_INPUTS))
     count = run(MEMBER_ARGUMENTS, rec_t, rec_z, rec_aux, metrics[j], status[j])
     for i in range(m):
         final[j, i] = rec_z[count - 1, i] if status[j, 0] < 0 else np.nan
@@ -49,8 +49,12 @@ def regressor_samples(X, R, T, out):
     excitation certificates and plots; the direct form's regressor ``[Phi; -x; -r]`` reads r)."""
     row = np.zeros(N_PARAMS)
     calls = np.zeros(N_CALLS)
+    h = np.zeros(N_INPUTS)
     for k in range(X.shape[0]):
         model_calls(X[k], calls)
-        regressor(X[k], R[k], T[k], calls, row)
+        if N_INPUTS == 1:
+            regressor(X[k], R[k], T[k], calls, row)
+        else:
+            regressor(X[k], R[k], T[k], calls, row, h)
         for j in range(N_PARAMS):
             out[k, j] = row[j]

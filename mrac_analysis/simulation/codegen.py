@@ -37,6 +37,7 @@ from ..expressions import to_numba_source
 from ..io import write_text_atomically
 from ..laws import LAWS, _kernels
 from ..structure_direct import COMMAND
+from ..structure_inputs import command_symbols
 from .signature import constant_lines, kernel_text
 
 if TYPE_CHECKING:
@@ -181,7 +182,7 @@ def _substituted(lines: Sequence[str], shared: Sequence[str]) -> list[str]:
 
 def generate_source(
     states: Sequence[sympy.Symbol],
-    input_symbol: sympy.Symbol,
+    input_symbol: sympy.Symbol | Sequence[sympy.Symbol],
     parameters: Sequence[sympy.Symbol],
     time_symbol: sympy.Symbol,
     equations: Sequence[sympy.Expr],
@@ -210,11 +211,18 @@ def generate_source(
     ``command(t)`` looks them up (:meth:`~mrac_analysis.command_table.CommandTable.kernel_lines`).
     """
     n = len(states)
+    inputs = (input_symbol,) if isinstance(input_symbol, sympy.Symbol) else tuple(input_symbol)
+    m = len(inputs)
     names: dict[sympy.Symbol, str] = {x: f"x[{i}]" for i, x in enumerate(states)}
     names.update({th: f"theta[{j}]" for j, th in enumerate(parameters)})
-    names[input_symbol] = "u"
     names[time_symbol] = "t"
-    names[COMMAND] = "r"
+    if m == 1:
+        names[inputs[0]] = "u"
+        names[COMMAND] = "r"
+    else:
+        # Several inputs: u, r and the known terms h are arrays (one entry per input).
+        names.update({u: f"u[{j}]" for j, u in enumerate(inputs)})
+        names.update({r: f"r[{k}]" for k, r in enumerate(command_symbols(m))})
 
     def src(expr: sympy.Expr) -> str:
         return to_numba_source(sympy.sympify(expr), names)
@@ -228,6 +236,7 @@ def generate_source(
         f"N_STATES = {n}",
         f"N_PARAMS = {len(parameters) if estimates is None else estimates}",
         f"N_PLANT_PARAMS = {len(parameters)}",
+        f"N_INPUTS = {m}",
         "",
     ]
     # Transcendental calls the true plant and the controller both evaluate (sin x1 in the
@@ -236,8 +245,12 @@ def generate_source(
     # every expression bit-identical while halving the libm calls that dominate the run time.
     plant_lines = [f"out[{i}] = {src(f)}" for i, f in enumerate(equations)]
     regressor_lines = [f"out[{j}] = {src(phi)}" for j, phi in enumerate(regressor)]
-    regressor_lines.append(f"return {src(known_matched)}")
-    shared = _shared_calls(equations, [*regressor, known_matched], set(states), src)
+    known = list(known_matched) if m > 1 else [known_matched]
+    if m == 1:
+        regressor_lines.append(f"return {src(known_matched)}")
+    else:
+        regressor_lines += [f"h[{j}] = {src(term)}" for j, term in enumerate(known)]
+    shared = _shared_calls(equations, [*regressor, *known], set(states), src)
     call_lines = []
     for c, text in enumerate(shared):
         call_lines.append(f"calls[{c}] = {_substitute(text, shared[:c])}")
@@ -260,12 +273,17 @@ def generate_source(
     )
     # The regressor fills phi(x) and returns the known matched term h(x): the controller needs
     # both at the same state.
+    regressor_args = "x, r, t, calls, out" if m == 1 else "x, r, t, calls, out, h"
     parts.append(
-        _function("regressor", "x, r, t, calls, out", _substituted(regressor_lines, shared))
+        _function("regressor", regressor_args, _substituted(regressor_lines, shared))
     )
     jumps = _has_jumps(command, command_table)
     parts.append(f"K_CMD_JUMPS = {jumps!r}")
-    if command_table is None:
+    if m > 1:
+        # Several inputs: commands(t, out) writes the m commands.
+        lines = [f"out[{k}] = {src(c)}" for k, c in enumerate(command)]
+        parts.append(_function("commands", "t, out", lines))
+    elif command_table is None:
         parts.append(_function("command", "t", [f"return {src(command)}"]))
     else:
         table_globals, table_body = command_table.kernel_lines()
@@ -296,12 +314,16 @@ def model_source(design: Design) -> KernelSource:
         cached = _MODELS.get(design)
     if cached is not None:
         return cached
+    from .inputs import check_several_inputs
+
+    check_several_inputs(design)
     plant = design.plant
     unmatched = design.uncertainty.unmatched or tuple(sympy.S.Zero for _ in plant.states)
     direct = plant.is_direct
+    several = plant.n_inputs > 1
     source = generate_source(
         plant.states,
-        plant.input,
+        plant.inputs if several else plant.input,
         plant.plant_parameters,
         design.time_symbol,
         plant.equations,
@@ -311,8 +333,12 @@ def model_source(design: Design) -> KernelSource:
         plant.b.tolist(),
         design.uncertainty.matched,
         unmatched,
-        estimates=plant.n_parameters if direct else None,
-        gain_index=plant.plant_parameters.index(plant.input_gain) if direct else None,
+        estimates=(len(plant.regressor) if several else plant.n_parameters) if direct else None,
+        gain_index=(
+            plant.plant_parameters.index(plant.input_gain)
+            if direct and plant.input_gain is not None
+            else None
+        ),
         command_table=design.reference.table,
     )
     with _LOCK:

@@ -89,7 +89,7 @@ def edited_inputs(
         theta=theta,
         ideal=own_array(theta),
         gamma=own_array(gamma),
-        law_params=np.ascontiguousarray(law.pack(p), dtype=np.float64),
-        law_state0=own_array(law.initial_state(n, p)),
+        law_params=np.ascontiguousarray(law.pack(plant.channel_width), dtype=np.float64),
+        law_state0=own_array(law.initial_state(n, plant.channel_width)),
         limit=float(limit),
     )

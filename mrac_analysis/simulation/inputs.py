@@ -22,6 +22,7 @@ import numpy.typing as npt
 from .._typing import Float1D, Float2D
 from ..design import Design
 from ..exceptions import ScenarioError
+from ..exceptions import ScenarioError
 from .codegen import KernelStructure, command_has_jumps
 from .kernels import kernel_lyapunov_matrix
 from .signature import BATCH_ARGS, KERNEL_ARGS, METHODS, SATURATION, KernelArg, check_fields
@@ -30,6 +31,7 @@ __all__ = [
     "BatchInputs",
     "KernelInputs",
     "check_inputs",
+    "check_several_inputs",
     "check_structure",
     "kernel_inputs",
     "own_array",
@@ -288,8 +290,9 @@ def check_inputs(
     rows = int(inputs.n_steps) + 1 if inputs.has_noise else int(np.shape(inputs.noise)[0] or 1)
     q = int(getattr(kernel, "N_PLANT_PARAMS", p))
     filters = int(getattr(kernel, "N_FILTER", 0))
-    sizes: dict[str, tuple[int, ...]] = {"n": (n,), "p": (p,), "q": (q,)}
-    sizes["m"] = (2 * n + p + filters,)
+    inputs_ = int(getattr(kernel, "N_INPUTS", 1))
+    sizes: dict[str, tuple[int, ...]] = {"n": (n,), "p": (p,), "q": (q,), "nu": (n * inputs_,)}
+    sizes["m"] = (2 * n + p * inputs_ + filters,)
     sizes["params"] = tuple(params)
     sizes["jumps"] = tuple(np.shape(inputs.jump_steps)[-1:])
     sizes.update(state=tuple(state), rows=(rows,))
@@ -345,6 +348,34 @@ def own_array(value: npt.ArrayLike) -> npt.NDArray[np.float64]:
     return np.array(value, dtype=np.float64, order="C", copy=True)
 
 
+def check_several_inputs(design: Design) -> None:
+    """ScenarioError (exit 2), naming the key, for what the closed loop of several inputs does
+    not do yet: the sampled estimator, a law with filters or a state of its own, a matched
+    disturbance (it would need a channel)."""
+    plant = design.plant
+    if plant.n_inputs == 1:
+        return
+    names = ", ".join(u.name for u in plant.inputs)
+    what = f"with {plant.n_inputs} inputs ({names})"
+    if design.simulation.method != "rk4":
+        raise ScenarioError(
+            f"simulation.method: {what} the closed loop runs with method = 'rk4' only in this "
+            f"version, got {design.simulation.method!r}"
+        )
+    law = design.law
+    if law.filters or law.state_size(plant.n_states, plant.channel_width):
+        raise ScenarioError(
+            f"adaptation.law: {what} each input's estimate runs the law on its own, which "
+            f"law '{law.name}' (filters or a state of its own) does not support yet; use "
+            "gradient, sigma, emod, projection, deadzone or normalized"
+        )
+    if design.uncertainty.matched != 0:
+        raise ScenarioError(
+            f"uncertainty.matched: {what} a matched disturbance needs the input it enters "
+            "with; give it as unmatched terms (one per state) instead"
+        )
+
+
 def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInputs:
     """Pack a design's numbers for the kernel (``theta`` overrides the true parameters of a
     known-gain design).
@@ -353,7 +384,11 @@ def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInpu
     form the controller's fixed gains are zero (``kx``, ``kr`` are blocks of the estimate) and
     ``sigma = e^T P B sgn(Lambda)``."""
     plant = design.plant
+    check_several_inputs(design)
     n, p = plant.n_states, plant.n_parameters
+    # The law's width: one input's estimate (with several inputs the kernel runs it per input,
+    # with the same Gamma; B, Bm and P B are passed row-major, one entry per state and input).
+    w = plant.channel_width
     if theta is not None and plant.is_direct:
         raise ValueError("kernel_inputs: theta= overrides a known-gain design's parameters only")
     settings = design.simulation
@@ -377,12 +412,12 @@ def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInpu
         kx=np.zeros(n) if plant.is_direct else own_array(design.gains.kx),
         kr=0.0 if plant.is_direct else float(design.gains.kr),
         Am=own_array(design.reference.Am),
-        bm=own_array(design.reference.bm),
-        b=own_array(plant.b),
-        Pb=np.ascontiguousarray(P @ plant.sigma_direction, dtype=np.float64),
-        gamma=own_array(design.gamma),
-        law_params=np.ascontiguousarray(design.law.pack(p), dtype=np.float64),
-        law_state0=own_array(design.law.initial_state(n, p)),
+        bm=own_array(design.reference.bm).reshape(-1),
+        b=own_array(plant.b).reshape(-1),
+        Pb=np.ascontiguousarray((P @ plant.sigma_direction).reshape(-1), dtype=np.float64),
+        gamma=own_array(design.gamma[:w, :w]),
+        law_params=np.ascontiguousarray(design.law.pack(w), dtype=np.float64),
+        law_state0=own_array(design.law.initial_state(n, w)),
         limit=float(np.inf if design.actuator.limit is None else design.actuator.limit),
         saturation=SATURATION[design.actuator.mode],
         noise=noise,

@@ -93,12 +93,12 @@ def run_raw(design: Design, inputs: KernelInputs | None = None) -> RawRun:
     args = kernel_inputs(design) if inputs is None else inputs
     if args.law != design.law.name:
         raise ValueError(f"inputs are for law {args.law!r}, the design uses {design.law.name!r}")
-    n, p = design.plant.n_states, design.plant.n_parameters
+    n, w = design.plant.n_states, design.plant.channel_width
     return run_kernel(
         kernel_for(design),
         args,
-        law_params_size=int(design.law.pack(p).shape[0]),
-        law_state_size=int(design.law.state_size(n, p)),
+        law_params_size=int(design.law.pack(w).shape[0]),
+        law_state_size=int(design.law.state_size(n, w)),
     )
 
 
@@ -116,7 +116,7 @@ def run_kernel(
     m = args.z0.shape[0]
     rec_t = np.empty(n_rec)
     rec_z = np.empty((n_rec, m))
-    rec_aux = np.empty((n_rec, kernel.N_AUX))
+    rec_aux = np.empty((n_rec, kernel.N_AUX * getattr(kernel, "N_INPUTS", 1)))
     metrics = np.zeros(kernel.N_METRICS)
     status = np.zeros(2, dtype=np.int64)
     buffers = {"rec_t": rec_t, "rec_z": rec_z, "rec_aux": rec_aux, "metrics": metrics}
@@ -216,7 +216,7 @@ def check_run_step(design: Design, trajectory: Trajectory) -> None:
         design.reference.Am,
         design.plant.input_column,
         kernel_lyapunov_matrix(design) @ design.plant.sigma_direction,
-        design.gamma,
+        design.gamma[: design.plant.channel_width, : design.plant.channel_width],
         trajectory.t,
         trajectory.phi,
         settings.dt,
@@ -243,6 +243,8 @@ def trajectory_from_raw(design: Design, raw: RawRun) -> Trajectory:
     """Wrap a finished (finite) kernel run as a :class:`Trajectory`."""
     n, p = design.plant.n_states, design.plant.n_parameters
     k = raw.kernel
+    if design.plant.n_inputs > 1:
+        return _inputs_trajectory(design, raw)
     x = np.ascontiguousarray(raw.z[:, :n])
     phi = np.empty((x.shape[0], p))
     r = raw.aux[:, k.AUX_R]
@@ -284,4 +286,56 @@ def trajectory_from_raw(design: Design, raw: RawRun) -> Trajectory:
         scenario=design.name,
         law=design.law.describe(),
         **direct,
+    )
+
+
+def _inputs_trajectory(design: Design, raw: RawRun) -> Trajectory:
+    """:func:`trajectory_from_raw` with several inputs: the record's ``AUX_*`` blocks of one
+    column per input, the estimate of input ``c`` in block ``c`` (see :class:`Trajectory`)."""
+    plant = design.plant
+    n, m, w, k = plant.n_states, plant.n_inputs, plant.channel_width, plant.n_theta
+    kernel = raw.kernel
+    N = raw.t.shape[0]
+
+    def aux(column: int) -> Float2D:
+        return np.ascontiguousarray(raw.aux[:, column * m : (column + 1) * m])
+
+    x = np.ascontiguousarray(raw.z[:, :n])
+    r = aux(kernel.AUX_R)
+    phi = np.empty((N, w))
+    kernel.regressor_samples(x, r, np.ascontiguousarray(raw.t), phi)
+    estimate = raw.z[:, 2 * n : 2 * n + w * m]
+    blocks = estimate.reshape(N, m, w)
+    _, x0, x1 = plant.block("kx")
+    _, r0, r1 = plant.block("kr")
+    theta_names = tuple(
+        name for c in range(m) for name in plant.parameter_names[c * w : c * w + k]
+    )
+    ideal = plant.theta.reshape(m, w)
+    return Trajectory(
+        t=raw.t,
+        x=raw.z[:, :n],
+        xm=raw.z[:, n : 2 * n],
+        theta_hat=blocks[:, :, :k].reshape(N, m * k),
+        u=aux(kernel.AUX_U),
+        u_command=aux(kernel.AUX_U_CMD),
+        r=r,
+        sigma=aux(kernel.AUX_SIGMA),
+        phi=phi,
+        theta=ideal[:, :k].reshape(-1).copy(),
+        P=kernel_lyapunov_matrix(design),
+        gamma=design.gamma,
+        Q=design.Q,
+        state_names=plant.state_names,
+        parameter_names=theta_names,
+        metrics_=run_metrics(design, raw),
+        scenario=design.name,
+        law=design.law.describe(),
+        kx_hat=np.ascontiguousarray(blocks[:, :, x0:x1].transpose(0, 2, 1)),
+        kr_hat=np.ascontiguousarray(blocks[:, :, r0:r1].transpose(0, 2, 1)),
+        estimate=estimate,
+        ideal=plant.theta.copy(),
+        estimate_names=plant.parameter_names,
+        gain_scale=np.repeat(np.abs(np.asarray(plant.Lambda, dtype=np.float64)), w),
+        n_inputs=m,
     )

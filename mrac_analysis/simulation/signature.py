@@ -16,9 +16,11 @@ The integer codes and column indices the kernel and Python share (:data:`METHODS
 :data:`SATURATION`, :data:`AUX_COLUMNS`, :data:`METRICS`) are defined here too and printed into
 the generated module by :func:`constant_lines`, so nothing is mirrored by hand.
 
-Shape symbols: ``n`` states, ``p`` estimates, ``q`` the plant's parameters (``p`` for a known
-input gain; the direct form estimates ``[Theta; kx; kr]``), ``m`` = ``2 n + p`` (the augmented
-state ``[x, xm, thetahat]``, plus ``p`` filter states for a law with filters), ``params`` the
+Shape symbols: ``n`` states, ``p`` estimates (of one input: with several inputs the estimate has
+``p`` entries per input), ``q`` the plant's parameters (``p`` for a known input gain; the direct
+form estimates ``[Theta; kx; kr]``), ``nu`` = ``n`` times the inputs (``B``, ``Bm`` and ``P B``
+row-major), ``m`` = ``2 n + p * inputs`` (the augmented state ``[x, xm, thetahat]``, plus ``p``
+filter states for a law with filters), ``params`` the
 length of the law's packed options, ``state`` the length of the law's own state, ``rows`` the
 noise rows (``n_steps + 1`` with noise, else any), ``jumps`` the command's jumps on the grid.
 """
@@ -96,9 +98,9 @@ KERNEL_ARGS: tuple[KernelArg, ...] = (
     KernelArg("kx", "array", ("n",), per_run=True),
     KernelArg("kr", "real", per_run=True),
     KernelArg("Am", "array", ("n", "n"), per_run=True),
-    KernelArg("bm", "array", ("n",), per_run=True),
-    KernelArg("b", "array", ("n",)),
-    KernelArg("Pb", "array", ("n",), per_run=True),
+    KernelArg("bm", "array", ("nu",), per_run=True),
+    KernelArg("b", "array", ("nu",)),
+    KernelArg("Pb", "array", ("nu",), per_run=True),
     KernelArg("gamma", "array", ("p", "p"), per_run=True),
     KernelArg("law_params", "array", ("params",), per_run=True),
     KernelArg("law_state0", "array", ("state",), per_run=True),

@@ -54,8 +54,13 @@ class Trajectory:
         The direct form's whole estimate ``[Theta; kx; kr]`` (N, p + n + 1) and its ideal value.
     estimate_names : tuple of str
         Names of the estimate's entries (the direct form).
-    gain_scale : float
-        ``|Lambda|`` (1 for a known input gain), the weight of the estimate error in ``V``.
+    gain_scale : float or ndarray
+        ``|Lambda|`` (1 for a known input gain), the weight of the estimate error in ``V``;
+        with several inputs one weight per estimate entry (``|lambda_c|`` on input c's block).
+    n_inputs : int
+        Number of inputs ``m``. With several, ``u``, ``u_command``, ``r`` and ``sigma`` are
+        ``(N, m)``, ``kx_hat`` is ``(N, n, m)``, ``kr_hat`` ``(N, m, m)`` (column c: input c's
+        gains), ``theta_hat`` the ``Theta`` blocks of every input one after the other.
     """
 
     t: Float1D
@@ -81,7 +86,8 @@ class Trajectory:
     estimate: Float2D | None = None
     ideal: Float1D | None = None
     estimate_names: tuple[str, ...] = ()
-    gain_scale: float = 1.0
+    gain_scale: float | Float1D = 1.0
+    n_inputs: int = 1
 
     @property
     def e(self) -> Float2D:
@@ -128,6 +134,11 @@ class Trajectory:
         # estimate w = [Theta; kx; kr] (Lavretsky & Wise 2013, ch. 9).
         tt = self.estimate - self.ideal
         gamma_inv_tt = np.linalg.solve(self.gamma, tt.T).T
+        if self.n_inputs > 1:
+            # V = e^T P e + sum_c |lambda_c| w~_c^T Gamma^-1 w~_c (Gamma block diagonal).
+            return np.einsum("ki,ij,kj->k", e, self.P, e) + np.einsum(
+                "ki,ki->k", tt * self.gain_scale, gamma_inv_tt
+            )
         return np.einsum("ki,ij,kj->k", e, self.P, e) + self.gain_scale * np.einsum(
             "ki,ki->k", tt, gamma_inv_tt
         )
@@ -141,6 +152,8 @@ class Trajectory:
         """CSV column names: ``t, x1..xn, xm1..xmn, e1..en, theta_hat1..theta_hatp, u``."""
         n = len(self.state_names)
         p = len(self.parameter_names)
+        if self.n_inputs > 1:
+            return self._input_columns()
         columns = (
             ["t"]
             + [f"x{i + 1}" for i in range(n)]
@@ -153,9 +166,39 @@ class Trajectory:
             columns += [f"kx_hat{i + 1}" for i in range(n)] + ["kr_hat"]
         return columns
 
+    def _input_columns(self) -> list[str]:
+        """Several inputs: ``t, x, xm, e, theta_hat<q>_<j>, u<j>, r<j>, kx_hat<i>_<j>,
+        kr_hat<k>_<j>`` (``j`` the input, 1-based)."""
+        n, m = len(self.state_names), self.n_inputs
+        k = len(self.parameter_names) // m
+        return (
+            ["t"]
+            + [f"{name}{i + 1}" for name in ("x", "xm", "e") for i in range(n)]
+            + [f"theta_hat{q + 1}_{j + 1}" for j in range(m) for q in range(k)]
+            + [f"u{j + 1}" for j in range(m)]
+            + [f"r{j + 1}" for j in range(m)]
+            + [f"kx_hat{i + 1}_{j + 1}" for i in range(n) for j in range(m)]
+            + [f"kr_hat{q + 1}_{j + 1}" for q in range(m) for j in range(m)]
+        )
+
     def table(self) -> Float2D:
         """The CSV columns as one ``(N, 3n + p + 2)`` array (``+ n + 1`` adaptive gains in the
         direct form)."""
+        if self.n_inputs > 1 and self.kx_hat is not None and self.kr_hat is not None:
+            N = self.t.shape[0]
+            return np.column_stack(
+                [
+                    self.t,
+                    self.x,
+                    self.xm,
+                    self.e,
+                    self.theta_hat,
+                    self.u,
+                    self.r,
+                    self.kx_hat.reshape(N, -1),
+                    self.kr_hat.reshape(N, -1),
+                ]
+            )
         columns = [self.t, self.x, self.xm, self.e, self.theta_hat, self.u]
         if self.kx_hat is not None and self.kr_hat is not None:
             columns += [self.kx_hat, self.kr_hat]
