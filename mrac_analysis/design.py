@@ -196,7 +196,7 @@ class Design:
         n, p, m = self.plant.n_states, self.plant.n_parameters, self.plant.n_inputs
         # Several inputs: B, Bm and Kx* have one column per input, Kr* is m x m.
         columns: tuple[int, ...] = (n,) if m == 1 else (n, m)
-        shapes = {
+        shapes: dict[str, tuple[Any, tuple[int, ...]]] = {
             "plant.A": (self.plant.A, (n, n)),
             "plant.b": (self.plant.b, columns),
             "plant.theta": (self.plant.theta, (p,)),

@@ -85,7 +85,12 @@ def _input_rows(design: Design) -> list[tuple[str, str]]:
     plant = design.plant
     gains = ", ".join(
         f"{g} (true {v:g}, sign {'+' if s > 0 else '-'})" if g is not None else "1 (known)"
-        for g, v, s in zip(plant.input_gains, plant.Lambda, plant.gain_sign, strict=True)
+        for g, v, s in zip(
+            plant.input_gains,
+            np.atleast_1d(plant.Lambda),
+            np.atleast_1d(plant.gain_sign),
+            strict=True,
+        )
     )
     theta = plant.theta.reshape(plant.n_inputs, -1)[:, : plant.n_theta].T
     phi = ", ".join(to_text(r) for r in plant.regressor[: plant.n_theta]) or "none"
@@ -101,7 +106,10 @@ def _input_rows(design: Design) -> list[tuple[str, str]]:
             f"(true {numbers_text(plant.parameter_values)})",
         ),
         ("input gain", f"Lambda = diag({gains}), B = {numbers_text(plant.b)}"),
-        ("adapts", f"{', '.join(plant.adapted)}; Phi = [{phi}], ideal Theta* = {numbers_text(theta)}"),
+        (
+            "adapts",
+            f"{', '.join(plant.adapted)}; Phi = [{phi}], ideal Theta* = {numbers_text(theta)}",
+        ),
         ("plant", f"A = {numbers_text(plant.A)} (true), h = [{', '.join(map(to_text, plant.h))}]"),
         (
             "reference",

@@ -151,6 +151,15 @@ class MatchedPlant:
         return len(self.regressor)
 
     @property
+    def regressor_names(self) -> tuple[str, ...]:
+        """Names of the regressor's entries: the estimate's (one input), or one input's with its
+        suffix removed (``Theta1``, ``kx_x1``, ``kr_r1`` with several)."""
+        if self.n_inputs == 1:
+            return self.parameter_names
+        suffix = f"_{self.inputs[0].name}"
+        return tuple(name[: -len(suffix)] for name in self.parameter_names[: self.channel_width])
+
+    @property
     def n_states(self) -> int:
         """Number of states ``n``."""
         return len(self.states)

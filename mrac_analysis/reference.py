@@ -78,8 +78,7 @@ class ReferenceModel:
             b = as_matrix(bm, key=f"{key}.B")
             if b.shape != (n, n_inputs):
                 raise ReferenceModelError(
-                    f"{key}.B: must be {n} x {n_inputs} (one column per input), got shape "
-                    f"{b.shape}"
+                    f"{key}.B: must be {n} x {n_inputs} (one column per input), got shape {b.shape}"
                 )
         else:
             b = as_vector(_one_column(bm, key=f"{key}.B"), key=f"{key}.B", length=n)

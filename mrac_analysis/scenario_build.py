@@ -163,7 +163,7 @@ def _build(document: Mapping[str, Any]) -> Design:
         # The ideal adaptive gains solve A + B Lambda kx*^T = Am, B Lambda kr* = bm with the
         # true A and Lambda; they are the targets of the kx, kr blocks of the estimate.
         gains = ideal_gains(plant.A, plant.input_column, reference)
-        plant = with_ideal_gains(plant, gains.kx, gains.kr)
+        plant = with_ideal_gains(plant, gains.kx, float(np.asarray(gains.kr)))
     else:
         gains = ideal_gains(plant.A, plant.b, reference)
 

@@ -117,6 +117,18 @@ def gamma_changes(plant: MatchedPlant, gamma: Float2D) -> dict[str, Any]:
     if not plant.is_direct:
         return {"adaptation.gamma": matrix.tolist()}
     keys = {"theta": "adaptation.gamma", "kx": "adaptation.gamma_x", "kr": "adaptation.gamma_r"}
+    if plant.n_inputs > 1:
+        # Several inputs: every input's block has the same gain, Gamma = kron(I_m, Gamma_1).
+        w = plant.channel_width
+        one = matrix[:w, :w]
+        if matrix.shape != (w * plant.n_inputs,) * 2 or np.any(
+            matrix != np.kron(np.eye(plant.n_inputs), one)
+        ):
+            raise ScenarioError(
+                "adaptation.gamma: with several inputs every input's estimate has the same "
+                "gain blockdiag(Gamma_theta, Gamma_x, Gamma_r); this gain differs between inputs"
+            )
+        matrix = one
     changes: dict[str, Any] = {}
     covered = np.zeros(matrix.shape, dtype=bool)
     for name, start, stop in plant.blocks:

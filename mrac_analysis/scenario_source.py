@@ -31,6 +31,7 @@ BUILTIN_SCENARIOS: tuple[str, ...] = (
     "pc-mrac-siso-lyapunov",
     "pc-mrac-siso-mit",
     "wing-rock-direct",
+    "aircraft-lateral-direct",
 )
 """Scenarios shipped inside the package (``mrac-analysis ... NAME`` or ``load_scenario(NAME)``)."""
 

@@ -119,7 +119,8 @@ def command_from_table(
 ) -> tuple[sympy.Expr, CommandTable | None]:
     """The checked ``[command]`` table: ``(r(t), None)`` for a formula, ``(table(t), table)`` for
     a tabulated command (``table(t)`` is a placeholder the kernel never prints). With several
-    inputs ``r`` is a list of one formula per input, returned as a column matrix."""
+    inputs ``r`` is a list of one formula per input (one formula alone is every input's),
+    returned as a column matrix."""
     if n_inputs > 1:
         if "t" in table or "table" in table:
             raise ScenarioError(
@@ -127,7 +128,9 @@ def command_from_table(
                 f"inputs: give r as a list of {n_inputs} formulas of t"
             )
         listed = required("command", table, "r")
-        if not isinstance(listed, list) or len(listed) != n_inputs:
+        if not isinstance(listed, list):
+            listed = [listed] * n_inputs  # one formula: the same command for every input
+        if len(listed) != n_inputs:
             raise ScenarioError(
                 f"command.r: the plant has {n_inputs} inputs, so r is a list of {n_inputs} "
                 f"formulas of t (one command per input), got {describe(listed)}"
@@ -275,13 +278,13 @@ def _input_names(plant_t: Mapping[str, Any]) -> list[str]:
         )
     if "inputs" not in plant_t:
         return [
-            check_identifier(string(plant_t.get("input", "u"), key="plant.input"), key="plant.input")
+            check_identifier(
+                string(plant_t.get("input", "u"), key="plant.input"), key="plant.input"
+            )
         ]
     names = string_list(plant_t["inputs"], key="plant.inputs")
     if not names or len(names) > MAX_INPUTS:
-        raise ScenarioError(
-            f"plant.inputs: give 1 to {MAX_INPUTS} input names, got {len(names)}"
-        )
+        raise ScenarioError(f"plant.inputs: give 1 to {MAX_INPUTS} input names, got {len(names)}")
     return [check_identifier(name, key=f"plant.inputs[{i}]") for i, name in enumerate(names)]
 
 

@@ -357,9 +357,7 @@ def analyse_inputs(
     )
 
 
-def matching_gains(
-    A: Float2D, BL: Float2D, Am: Float2D, Bm: Float2D
-) -> tuple[Float2D, Float2D]:
+def matching_gains(A: Float2D, BL: Float2D, Am: Float2D, Bm: Float2D) -> tuple[Float2D, Float2D]:
     """The ideal ``Kx*`` (``n x m``) and ``Kr*`` (``m x m``): ``A + B Lambda Kx*^T = Am`` and
     ``B Lambda Kr*^T = Bm`` (``BL`` is ``B Lambda``), solved in the least-squares sense and
     checked to hold.

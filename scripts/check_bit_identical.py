@@ -123,7 +123,8 @@ def capture(quick: bool) -> dict[str, np.ndarray]:
     # The direct form's shipped scenarios, where the tree has them (issue 13 on).
     from mrac_analysis.scenario_source import BUILTIN_SCENARIOS
 
-    for name in ("pc-mrac-siso-lyapunov", "wing-rock-direct"):
+    # (aircraft-lateral-direct, two inputs, from the several-inputs change of issue 13 on.)
+    for name in ("pc-mrac-siso-lyapunov", "wing-rock-direct", "aircraft-lateral-direct"):
         if name in BUILTIN_SCENARIOS:
             bases[name] = design_with(
                 ma.load_scenario(name), {"simulation.dt": 0.001, "simulation.t_final": 5.0}
@@ -148,8 +149,9 @@ def capture(quick: bool) -> dict[str, np.ndarray]:
             for law in names:
                 if getattr(ma.LAWS[law], "direct_only", False) and not direct:
                     continue
-                if getattr(ma.LAWS[law], "filters", False) and structure != "rk4":
-                    continue  # a law with filters runs with RK4 only
+                several = getattr(base.structure, "n_inputs", 1) > 1
+                if getattr(ma.LAWS[law], "filters", False) and (structure != "rk4" or several):
+                    continue  # a law with filters runs with RK4 and one input only
                 law_changes = {"adaptation.law": law}
                 law_changes.update(
                     {f"adaptation.{k}": v for k, v in LAW_OPTIONS.get(law, {}).items()}

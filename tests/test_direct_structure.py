@@ -244,9 +244,10 @@ def test_a_known_time_varying_term_is_cancelled() -> None:
             "one unknown parameter",
         ),
         (
+            # Several inputs are analysed (issue 13); one that no equation uses controls nothing.
             {"plant__inputs": ["u", "v"]},
-            ScenarioError,
-            "one input, got 2",
+            StructureError,
+            "the input v appears in no equation",
         ),
         (
             {"adaptation": {"gamma_x": [4]}},

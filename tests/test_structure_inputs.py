@@ -79,7 +79,9 @@ def test_the_ideal_gains_solve_the_matching_equations():
     with pytest.raises(MatchingError, match=r"reference_model.A: .*rows \[0\]"):
         matching_gains(plant.A, plant.B * plant.Lambda, bad_Am, Bm)
     with pytest.raises(MatchingError, match=r"reference_model\.B"):
-        matching_gains(plant.A, plant.B * plant.Lambda, Am, np.array([[1.0, 0.0], [4.0, 0.0], [0.0, 3.0]]))
+        matching_gains(
+            plant.A, plant.B * plant.Lambda, Am, np.array([[1.0, 0.0], [4.0, 0.0], [0.0, 3.0]])
+        )
 
 
 def test_one_input_gives_what_the_one_input_analysis_gives_on_wing_rock():

@@ -160,7 +160,14 @@ class CertificateSet:
             "A": plant.A,
             "b": plant.b,
             "h": str(plant.h),
-            "control_law": str(self.design.control_law()),
+            "control_law": (
+                str(self.design.control_law())
+                if self.design.plant.n_inputs == 1
+                else [
+                    f"{u} = {_sum(self.design.control_law_terms(j))}"
+                    for j, u in enumerate(self.design.plant.inputs)
+                ]
+            ),
             **_direct_structure(self.design),
         }
 
@@ -255,6 +262,8 @@ def _direct_structure(design: Design) -> dict[str, Any]:
     ``form``, ``inputs``, ``Lambda`` (the unknown input gain), ``adapted`` and ``Kx``, ``Kr``,
     ``Theta`` (for a known input gain ``Kx``, ``Kr`` are the fixed ideal gains)."""
     plant = design.plant
+    if plant.n_inputs > 1:
+        return _inputs_structure(design)
     out: dict[str, Any] = {
         "form": plant.form,
         "inputs": [plant.input.name],
@@ -278,3 +287,46 @@ def _direct_structure(design: Design) -> dict[str, Any]:
     else:
         out["Lambda"] = None
     return out
+
+
+def _inputs_structure(design: Design) -> dict[str, Any]:
+    """:func:`_direct_structure` with several inputs: ``Kx`` (n x m), ``Kr`` (m x m), ``Theta``
+    (k x m, on the shared ``Phi``), one ``Lambda`` entry per input (``parameter`` None for a
+    known column)."""
+    plant = design.plant
+    m, w, k = plant.n_inputs, plant.channel_width, plant.n_theta
+    return {
+        "form": plant.form,
+        "inputs": [u.name for u in plant.inputs],
+        "adapted": list(plant.adapted),
+        "Kx": design.gains.kx,
+        "Kr": design.gains.kr,
+        "Theta": plant.theta.reshape(m, w)[:, :k].T,
+        "Theta_names": [f"Phi{q + 1} = {phi}" for q, phi in enumerate(plant.regressor[:k])],
+        "Lambda": [
+            {
+                "input": u.name,
+                "parameter": None if g is None else str(g),
+                "value": float(v),
+                "sign": int(sign),
+            }
+            for u, g, v, sign in zip(
+                plant.inputs,
+                plant.input_gains,
+                np.atleast_1d(plant.Lambda),
+                np.atleast_1d(plant.gain_sign),
+                strict=True,
+            )
+        ],
+        "B": plant.b,
+        "plant_parameters": dict(
+            zip(plant.plant_parameter_names, plant.parameter_values.tolist(), strict=True)
+        ),
+    }
+
+
+def _sum(terms: Any) -> Any:
+    """The sum of sympy terms (sympy imported lazily)."""
+    import sympy
+
+    return sympy.Add(*terms)

@@ -434,7 +434,7 @@ def _from_context(context: CertifyContext) -> ExcitationCertificate:
         run.t,
         run.phi,
         window=context.pe_window,
-        parameter_names=design.plant.parameter_names,
+        parameter_names=design.plant.regressor_names,
         solver=context.solver,
         limits=design.simulation.limits,
     )

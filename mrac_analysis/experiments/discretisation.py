@@ -79,10 +79,12 @@ def nominal_zoh_limit(design: Design, *, up_to: float, resolution: float = 1e-3)
     ``up_to``; the limit is located to ``resolution`` relative.
     """
     A = design.plant.A
-    b = design.plant.input_column.reshape(-1, 1)  # B Lambda in the direct form (the true plant)
-    kx = design.gains.kx.reshape(1, -1)
     n = A.shape[0]
-    block = np.zeros((n + 1, n + 1))
+    # B Lambda in the direct form (the true plant), n x m; u = Kx*^T x (kx* for one input).
+    b = design.plant.input_column.reshape(n, -1)
+    m = b.shape[1]
+    kx = design.gains.kx.reshape(n, m).T
+    block = np.zeros((n + m, n + m))
     block[:n, :n] = A
     block[:n, n:] = b
 

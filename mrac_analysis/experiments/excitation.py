@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import sympy
@@ -29,6 +29,9 @@ from .config import validate_pe_window
 from .registry import ExperimentsConfig, Option, Page, Study, StudyContext
 from .runs import METRIC_COLUMNS, command_text, run_design
 from .table import RunTable
+
+if TYPE_CHECKING:
+    from ..simulation import Trajectory
 
 __all__ = [
     "DEFAULT_COMMANDS",
@@ -151,7 +154,7 @@ def excitation_study(
         except ScenarioError as exc:
             raise ScenarioError(f"commands.{name}: {exc}") from None
 
-    names = design.plant.parameter_names
+    names = design.plant.regressor_names
     # Before any run: every run's certificate is of the same size (same samples and parameters).
     limits = design.simulation.limits
     check_excitation(design.simulation.n_recorded, design.plant.n_parameters, limits)
@@ -196,7 +199,7 @@ def excitation_study(
                 pe_alpha=certificate.alpha,
                 persistently_exciting=certificate.persistently_exciting,
                 weakest_direction=[float(v) for v in direction],
-                weakest_parameter_error=abs(float(direction @ trajectory.estimate_error[-1])),
+                weakest_parameter_error=_weakest_error(direction, trajectory),
             )
             if keep_trajectories:
                 trajectories[run] = trajectory
@@ -265,3 +268,12 @@ class ExcitationStudy(Study):
 
 EXCITATION = ExcitationStudy()
 """The registered excitation study."""
+
+
+def _weakest_error(direction: Any, trajectory: Trajectory) -> float:
+    """The final estimate error along the least-excited regressor direction (with several
+    inputs the largest over the inputs' blocks, which share the regressor)."""
+    final = trajectory.estimate_error[-1]
+    if trajectory.n_inputs > 1:
+        return float(np.max(np.abs(final.reshape(trajectory.n_inputs, -1) @ direction)))
+    return abs(float(direction @ final))

@@ -166,6 +166,9 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
     ucmds_v = np.zeros(N_INPUTS)
     sigmas_v = np.zeros(N_INPUTS)
     sigma_k_v = np.zeros(N_INPUTS)
+    uh_v = np.zeros(N_INPUTS)
+    ucmdh_v = np.zeros(N_INPUTS)
+    sigmah_v = np.zeros(N_INPUTS)
     # The command is reused when its time repeats bitwise (RK4 evaluates the midpoint twice,
     # and a step's end is often exactly the next step's start).
     t_memo = np.nan
@@ -224,8 +227,9 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
         for c in range(N_INPUTS if N_INPUTS > 1 else 0):
             r_v[c] = rm_v[c]
         model_calls(z, calls)
-        if N_INPUTS > 1:
-            # Several inputs (RK4 only): every input's control at the sample.
+        if N_INPUTS > 1 and (not K_SAMPLED or k % sample_ratio == 0):
+            # Several inputs: every input's control at the sample; with the sampled estimator
+            # each input's block takes its Euler step first (section 8.1), then the control.
             if K_HAS_NOISE:
                 for i in range(n):
                     xmeas[i] = z[i] + noise[noise_row, i]
@@ -234,15 +238,76 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             else:
                 controller_inputs(z, t, calls, z, Pb, r_v, phi, e, h_v, ucmd_v, sigma_v)
             clip_inputs(ucmd_v, limit, u_v)
-            if K_LAW_POST:
+            if K_SAMPLED or K_LAW_POST:
                 for i in range(n):
                     x_seen[i] = xmeas[i] if K_HAS_NOISE else z[i]
+            if not K_SAMPLED and K_LAW_POST:
+                for i in range(n):
                     e_k[i] = e[i]
                 for j in range(p):
                     phi_k[j] = phi[j]
                 for c in range(N_INPUTS):
                     sigma_k_v[c] = sigma_v[c]
-        elif not K_SAMPLED or k % sample_ratio == 0:
+            if K_SAMPLED:
+                for c in range(N_INPUTS):
+                    if K_SAT_MODE == SAT_FREEZE and u_v[c] != ucmd_v[c]:
+                        continue
+                    off = 2 * n + c * p
+                    for j in range(p):
+                        theta_hat[j] = z[off + j]
+                    law_update(
+                        LawContext(
+                            t,
+                            x_seen,
+                            r_v[c],
+                            u_v[c],
+                            e,
+                            sigma_v[c],
+                            phi,
+                            theta_hat,
+                            state,
+                            gamma,
+                            law_params,
+                            ts,
+                            filt,
+                        ),
+                        thdot,
+                    )
+                    for j in range(p):
+                        theta_hat[j] += ts * thdot[j]
+                    if K_LAW_POST:
+                        law_post(
+                            LawContext(
+                                t,
+                                x_seen,
+                                r_v[c],
+                                u_v[c],
+                                e,
+                                sigma_v[c],
+                                phi,
+                                theta_hat,
+                                state,
+                                gamma,
+                                law_params,
+                                ts,
+                                filt,
+                            )
+                        )
+                    for j in range(p):
+                        z[off + j] = theta_hat[j]
+                # The control with the updated estimates (sigma stays the sample's).
+                if K_HAS_NOISE:
+                    controller_inputs(
+                        xmeas, t, meas_calls, z, Pb, r_v, phi, e, h_v, ucmd_v, sigmas_v
+                    )
+                else:
+                    controller_inputs(z, t, calls, z, Pb, r_v, phi, e, h_v, ucmd_v, sigmas_v)
+                clip_inputs(ucmd_v, limit, u_v)
+                for c in range(N_INPUTS):
+                    uh_v[c] = u_v[c]
+                    ucmdh_v[c] = ucmd_v[c]
+                    sigmah_v[c] = sigma_v[c]
+        elif N_INPUTS == 1 and (not K_SAMPLED or k % sample_ratio == 0):
             if K_HAS_NOISE:
                 for i in range(n):
                     xmeas[i] = z[i] + noise[noise_row, i]
@@ -318,6 +383,10 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             u = u_hold
             u_cmd = ucmd_hold
             sigma = sigma_hold
+            for c in range(N_INPUTS if N_INPUTS > 1 else 0):
+                u_v[c] = uh_v[c]
+                ucmd_v[c] = ucmdh_v[c]
+                sigma_v[c] = sigmah_v[c]
         # Metrics on the true tracking error e = x - xm (not the measured one).
         e2 = 0.0
         for i in range(n):
@@ -410,13 +479,22 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                     for c in range(N_INPUTS if N_INPUTS > 1 else 0):
                         rs_v[c] = rm_v[c]
                 model_calls(ztmp, calls)
-                if N_INPUTS > 1:
+                if N_INPUTS > 1 and not K_SAMPLED:
                     if K_HAS_NOISE:
                         for i in range(n):
                             xmeas[i] = ztmp[i] + noise[noise_row, i]
                         model_calls(xmeas, meas_calls)
                         controller_inputs(
-                            xmeas, ts_stage, meas_calls, ztmp, Pb, rs_v, phi, e, h_v, ucmds_v,
+                            xmeas,
+                            ts_stage,
+                            meas_calls,
+                            ztmp,
+                            Pb,
+                            rs_v,
+                            phi,
+                            e,
+                            h_v,
+                            ucmds_v,
                             sigmas_v,
                         )
                     else:
@@ -424,7 +502,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                             ztmp, ts_stage, calls, ztmp, Pb, rs_v, phi, e, h_v, ucmds_v, sigmas_v
                         )
                     clip_inputs(ucmds_v, limit, us_v)
-                elif not K_SAMPLED:
+                elif N_INPUTS == 1 and not K_SAMPLED:
                     if K_HAS_NOISE:
                         for i in range(n):
                             xmeas[i] = ztmp[i] + noise[noise_row, i]
@@ -470,7 +548,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                 x_stage = xmeas if K_HAS_NOISE else ztmp
                 for c in range(N_INPUTS):
                     off = 2 * n + c * p
-                    if K_SAT_MODE == SAT_FREEZE and us_v[c] != ucmds_v[c]:
+                    if K_SAMPLED or (K_SAT_MODE == SAT_FREEZE and us_v[c] != ucmds_v[c]):
                         for j in range(p):
                             kd[off + j] = 0.0
                         continue

@@ -189,12 +189,13 @@ def generate_source(
     regressor: Sequence[sympy.Expr],
     known_matched: sympy.Expr,
     command: sympy.Expr,
-    b: Sequence[float],
+    b: Sequence[float] | Sequence[Sequence[float]],
     matched_disturbance: sympy.Expr,
     unmatched_disturbance: Sequence[sympy.Expr],
     *,
     estimates: int | None = None,
     gain_index: int | None = None,
+    gain_indices: Sequence[int | None] | None = None,
     command_table: CommandTable | None = None,
 ) -> KernelSource:
     """Print the model functions of a design (see :func:`kernel_module_source` for the kernel).
@@ -206,6 +207,7 @@ def generate_source(
     ``parameters`` are the plant's (``theta`` of ``plant_rhs``); ``estimates`` is the length of
     the estimate when it differs (the direct form's ``[Theta; kx; kr]``, whose regressor reads
     the command ``r``), and ``gain_index`` the parameter that scales the input column ``b``
+    (``gain_indices`` with several inputs: one per column, None for a known one)
     (the direct form's ``Lambda``, which a matched disturbance enters with). A
     ``command_table`` replaces ``command``: its points are printed as module arrays and
     ``command(t)`` looks them up (:meth:`~mrac_analysis.command_table.CommandTable.kernel_lines`).
@@ -259,10 +261,25 @@ def generate_source(
     # the model is printed as few functions as the kernel needs, not one per concept.
     if sympy.sympify(matched_disturbance) != 0:
         plant_lines.append(f"d = {src(matched_disturbance)}")
-        gain = "" if gain_index is None else f" * theta[{gain_index}]"
-        plant_lines += [
-            f"out[{i}] += {float(b[i])!r}{gain} * d" for i in range(n) if float(b[i]) != 0.0
-        ]
+        if m == 1:
+            gain = "" if gain_index is None else f" * theta[{gain_index}]"
+            column = [float(v) for v in b]  # type: ignore[arg-type]  # one input: a vector
+            plant_lines += [
+                f"out[{i}] += {column[i]!r}{gain} * d" for i in range(n) if column[i] != 0.0
+            ]
+        else:
+            # Several inputs: the disturbance enters every input, B Lambda [d, ..., d].
+            gains = gain_indices or [None] * m
+            for i in range(n):
+                row = b[i]
+                assert isinstance(row, Sequence)
+                terms = [
+                    f"{float(row[j])!r}" + ("" if gains[j] is None else f" * theta[{gains[j]}]")
+                    for j in range(m)
+                    if float(row[j]) != 0.0
+                ]
+                if terms:
+                    plant_lines.append(f"out[{i}] += ({' + '.join(terms)}) * d")
     for i, term in enumerate(unmatched_disturbance):
         if sympy.sympify(term) != 0:
             plant_lines.append(f"out[{i}] += {src(term)}")
@@ -274,9 +291,7 @@ def generate_source(
     # The regressor fills phi(x) and returns the known matched term h(x): the controller needs
     # both at the same state.
     regressor_args = "x, r, t, calls, out" if m == 1 else "x, r, t, calls, out, h"
-    parts.append(
-        _function("regressor", regressor_args, _substituted(regressor_lines, shared))
-    )
+    parts.append(_function("regressor", regressor_args, _substituted(regressor_lines, shared)))
     jumps = _has_jumps(command, command_table)
     parts.append(f"K_CMD_JUMPS = {jumps!r}")
     if m > 1:
@@ -339,6 +354,11 @@ def model_source(design: Design) -> KernelSource:
             if direct and plant.input_gain is not None
             else None
         ),
+        gain_indices=[
+            None if g is None else plant.plant_parameters.index(g) for g in plant.input_gains
+        ]
+        if several
+        else None,
         command_table=design.reference.table,
     )
     with _LOCK:

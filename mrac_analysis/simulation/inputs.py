@@ -22,7 +22,6 @@ import numpy.typing as npt
 from .._typing import Float1D, Float2D
 from ..design import Design
 from ..exceptions import ScenarioError
-from ..exceptions import ScenarioError
 from .codegen import KernelStructure, command_has_jumps
 from .kernels import kernel_lyapunov_matrix
 from .signature import BATCH_ARGS, KERNEL_ARGS, METHODS, SATURATION, KernelArg, check_fields
@@ -350,29 +349,18 @@ def own_array(value: npt.ArrayLike) -> npt.NDArray[np.float64]:
 
 def check_several_inputs(design: Design) -> None:
     """ScenarioError (exit 2), naming the key, for what the closed loop of several inputs does
-    not do yet: the sampled estimator, a law with filters or a state of its own, a matched
-    disturbance (it would need a channel)."""
+    not do yet: a law with filters or a state of its own."""
     plant = design.plant
     if plant.n_inputs == 1:
         return
     names = ", ".join(u.name for u in plant.inputs)
     what = f"with {plant.n_inputs} inputs ({names})"
-    if design.simulation.method != "rk4":
-        raise ScenarioError(
-            f"simulation.method: {what} the closed loop runs with method = 'rk4' only in this "
-            f"version, got {design.simulation.method!r}"
-        )
     law = design.law
     if law.filters or law.state_size(plant.n_states, plant.channel_width):
         raise ScenarioError(
             f"adaptation.law: {what} each input's estimate runs the law on its own, which "
             f"law '{law.name}' (filters or a state of its own) does not support yet; use "
             "gradient, sigma, emod, projection, deadzone or normalized"
-        )
-    if design.uncertainty.matched != 0:
-        raise ScenarioError(
-            f"uncertainty.matched: {what} a matched disturbance needs the input it enters "
-            "with; give it as unmatched terms (one per state) instead"
         )
 
 

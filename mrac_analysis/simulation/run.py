@@ -308,9 +308,7 @@ def _inputs_trajectory(design: Design, raw: RawRun) -> Trajectory:
     blocks = estimate.reshape(N, m, w)
     _, x0, x1 = plant.block("kx")
     _, r0, r1 = plant.block("kr")
-    theta_names = tuple(
-        name for c in range(m) for name in plant.parameter_names[c * w : c * w + k]
-    )
+    theta_names = tuple(name for c in range(m) for name in plant.parameter_names[c * w : c * w + k])
     ideal = plant.theta.reshape(m, w)
     return Trajectory(
         t=raw.t,

@@ -56,7 +56,12 @@ def estimates_converged(trajectory: Trajectory) -> bool:
 
 def regressor_residual(trajectory: Trajectory) -> Any:
     """``thetatilde(t)^T phi(x(t))`` along the run: the part of the parameter error the plant
-    sees, which the lesson's proof drives to zero with or without persistent excitation."""
+    sees, which the lesson's proof drives to zero with or without persistent excitation. With
+    several inputs the norm over inputs of ``w~_c^T omega``."""
+    m = trajectory.n_inputs
+    if m > 1:
+        error = trajectory.estimate_error.reshape(len(trajectory.t), m, -1)
+        return np.linalg.norm(np.einsum("icj,ij->ic", error, trajectory.phi), axis=1)
     return np.einsum("ij,ij->i", trajectory.estimate_error, trajectory.phi)
 
 

@@ -39,6 +39,8 @@ def _model_equations(design: Design, certificates: CertificateSet) -> list[tuple
     for state, equation in zip(plant.states, plant.equations, strict=True):
         lines.append(("plant", rf"${_dotted(to_mathtext(state))} = {to_mathtext(equation)}$"))
     regressor = r",\ ".join(to_mathtext(phi) for phi in plant.regressor)
+    if plant.n_inputs > 1:
+        return lines + _input_lines(design, regressor, certificates)
     if plant.is_direct:
         lines += _direct_lines(design, regressor)
     else:
@@ -100,6 +102,55 @@ def _direct_lines(design: Design, regressor: str) -> list[tuple[str, str]]:
     return lines
 
 
+def _input_lines(
+    design: Design, regressor: str, certificates: CertificateSet
+) -> list[tuple[str, str]]:
+    """Several inputs: the gains, the shared regressor, the reference model with ``Bm r``, one
+    control law per input and the adaptive laws in matrix form."""
+    plant = design.plant
+    n, m = plant.n_states, plant.n_inputs
+    symbols = r",\ ".join("1" if g is None else to_mathtext(g) for g in plant.input_gains)
+    values = ", ".join(f"{v:g}" for v in np.asarray(plant.Lambda))
+    signs = ", ".join("+" if s > 0 else "-" for s in np.asarray(plant.gain_sign))
+    lines = [
+        (
+            "input gain",
+            rf"$\Lambda = \mathrm{{diag}}({symbols}) = \mathrm{{diag}}({values})$ "
+            f"(unknown; signs {signs} declared)",
+        ),
+        ("regressor", rf"$\omega = [\Phi;\ -x;\ -r] = \left[{regressor}\right]^T$"),
+        (
+            "estimate",
+            rf"$W = [\Theta;\ K_x;\ K_r]$, {plant.channel_width} x {m}: column j adapts "
+            "input j",
+        ),
+    ]
+    xm = [sympy.Symbol(f"xm{i + 1}") for i in range(n)]
+    rs = [sympy.Symbol(f"r{k + 1}") for k in range(m)]
+    am, bm = design.reference.Am, np.asarray(design.reference.bm).reshape(n, m)
+    for i in range(n):
+        rhs = sum((_rational(am[i, k]) * xm[k] for k in range(n)), sympy.S.Zero) + sum(
+            (_rational(bm[i, k]) * rs[k] for k in range(m)), sympy.S.Zero
+        )
+        lines.append(("reference model", rf"${_dotted(to_mathtext(xm[i]))} = {to_mathtext(rhs)}$"))
+    for k, command in enumerate(design.reference.command):
+        lines.append(("command", rf"$r_{k + 1}(t) = {to_mathtext(command)}$"))
+    hats = _hat_names(plant.parameters)
+    for j, u in enumerate(plant.inputs):
+        law = _ordered_sum(control_law_terms(design, j), hats)
+        lines.append(("control law", rf"${to_mathtext(u)} = {law}$"))
+    lines.append(
+        (
+            "adaptive law",
+            r"$\sigma = \mathrm{sgn}(\Lambda) B^T P e$, "
+            r"$\dot W_{:,j} = \Gamma\, \omega\, \sigma_j$, "
+            r"$\Gamma = \mathrm{blockdiag}(\Gamma_\Theta, \Gamma_x, \Gamma_r)$",
+        )
+    )
+    del certificates
+    return lines
+
+
 def model_matrices(design: Design) -> list[tuple[str, Any]]:
     """The model's matrices the title page prints, ``(name, array)`` in order: the plant's
     linear part ``A`` and input vector ``b`` (from the structure analysis) and the reference
@@ -109,7 +160,7 @@ def model_matrices(design: Design) -> list[tuple[str, Any]]:
         return [
             ("A", design.plant.A),
             ("B", design.plant.b),
-            ("Lambda", np.array([[design.plant.Lambda]])),
+            ("Lambda", np.diag(np.atleast_1d(np.asarray(design.plant.Lambda, dtype=float)))),
             ("Am", design.reference.Am),
             ("bm", design.reference.bm),
         ]
@@ -182,7 +233,11 @@ def title_page(
         ",  ".join(
             f"{name} = {_matrix(_column(value), 6)}" for name, value in model_matrices(design)
         ),
-        f"kx* = {_g(design.gains.kx.tolist(), 6)},  kr* = {_g(design.gains.kr, 6)}",
+        (
+            f"kx* = {_g(design.gains.kx.tolist(), 6)},  kr* = {_g(design.gains.kr, 6)}"
+            if design.plant.n_inputs == 1
+            else f"Kx* = {_matrix(design.gains.kx, 6)},  Kr* = {_matrix(design.gains.kr, 6)}"
+        ),
         f"integrator {settings.method}, dt = {settings.dt:g} s, t_final = {settings.t_final:g} s"
         + (
             f", sample period {settings.sample_period:g} s"
