@@ -208,3 +208,51 @@ def test_a_command_list_must_have_one_formula_per_input(design):
         design_with(design, {"command.r": ["sin(t)"]})
     with pytest.raises(ScenarioError, match=r"reference_model\.B: must be 3 x 2"):
         design_with(design, {"reference_model.B": [[0], [4], [0]]})
+
+
+def _cli(capsys, *args: str) -> tuple[int, str, str]:
+    from mrac_analysis.cli import main
+
+    code = main(list(args))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_cli_certify_reports_every_input(capsys):
+    import json
+
+    code, out, err = _cli(capsys, "certify", SCENARIO, "--json")
+    assert code == 0, err
+    document = json.loads(out)
+    structure = document["structure"]
+    assert structure["inputs"] == ["da", "dr"]
+    assert [g["parameter"] for g in structure["Lambda"]] == ["l1", "l2"]
+    assert [g["value"] for g in structure["Lambda"]] == [0.7, 0.5]
+    assert np.shape(structure["Kx"]) == (3, 2) and np.shape(structure["Kr"]) == (2, 2)
+    # Kr* from B Lambda Kr*^T = Bm on the rows B reaches, solved here (1e-12: a 2x2 solve).
+    Kr = np.linalg.solve(B[1:] * LAMBDA, BM[1:]).T
+    np.testing.assert_allclose(structure["Kr"], Kr, rtol=1e-12, atol=1e-15)
+    assert document["stability_verified"] and document["decrease_verified"]
+
+
+def test_cli_variants_and_sweep_run_two_inputs(capsys, tmp_path):
+    code, out, err = _cli(capsys, "variants", SCENARIO, "--laws", "gradient", "sigma")
+    assert code == 0, err
+    assert "sigma" in out
+    runs = tmp_path / "runs.csv"
+    code, _, err = _cli(
+        capsys, "sweep", SCENARIO, "--grid", "plant.parameters.k1=0.2,0.6", "--out", str(runs)
+    )
+    assert code == 0, err
+    rows = runs.read_text().splitlines()
+    assert len(rows) == 3 and all(row.endswith(",ok") for row in rows[1:])
+
+
+@pytest.mark.slow
+def test_cli_report_on_two_inputs(tmp_path, capsys):
+    out_dir = tmp_path / "report"
+    code, out, err = _cli(capsys, "report", SCENARIO, "--out", str(out_dir))
+    assert code == 0, err
+    assert "not available" not in out + err
+    header = (out_dir / "trajectory.csv").read_text().splitlines()[0]
+    assert header.endswith("kr_hat2_1,kr_hat2_2")

@@ -31,6 +31,9 @@ if TYPE_CHECKING:
 
 __all__ = ["model_matrices", "title_page"]
 
+DETAILS_WIDTH = 105
+"""Characters per line of the title page's settings (the column left of reproducibility)."""
+
 
 def _model_equations(design: Design, certificates: CertificateSet) -> list[tuple[str, str]]:
     """(label, mathtext) pairs for the title page, all printed from the symbolic model."""
@@ -225,8 +228,14 @@ def title_page(
         )
         y -= 0.05
     settings = design.simulation
+    w = design.plant.channel_width
+    gamma_text = (
+        gamma_label(design.gamma)
+        if design.plant.n_inputs == 1
+        else f"{gamma_label(design.gamma[:w, :w])} (each input's)"
+    )
     details = [
-        f"Gamma = {gamma_label(design.gamma)},  Q = {gamma_label(design.Q)}",
+        f"Gamma = {gamma_text},  Q = {gamma_label(design.Q)}",
         f"x(0) = {_g(design.initial_state.tolist(), 6)},  xm(0) = "
         f"{_g(design.reference.initial_state.tolist(), 6)},  "
         f"thetahat(0) = {_g(design.initial_estimate.tolist(), 6)}",
@@ -247,7 +256,9 @@ def title_page(
         f"adaptive law: {law.describe()}",
     ]
     fig.text(0.05, y - 0.01, "settings", fontsize=FONT, color="0.3", va="top")
-    fig.text(0.19, y - 0.01, "\n".join(details), fontsize=FONT, va="top", linespacing=1.5)
+    # Wrapped to the column left of the reproducibility block (a long matrix of a bigger plant).
+    text = "\n".join(_wrap(line, DETAILS_WIDTH) for line in details)
+    fig.text(0.19, y - 0.01, text, fontsize=FONT, va="top", linespacing=1.5)
 
     x = 0.70
     fig.text(x, 0.86, "Reproducibility", fontsize=FONT + 2, weight="bold")
