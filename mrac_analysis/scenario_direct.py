@@ -18,7 +18,7 @@ from .exceptions import ScenarioError
 from .structure import MatchedPlant
 from .validation import as_matrix, as_number, as_positive_definite, as_vector
 
-__all__ = ["DIRECT_KEYS", "direct_adaptation", "gamma_changes"]
+__all__ = ["DIRECT_KEYS", "direct_adaptation", "gamma_changes", "input_gamma"]
 
 DIRECT_KEYS = ("gamma_x", "gamma_r", "initial_kx", "initial_kr")
 """The ``[adaptation]`` keys only a direct design takes."""
@@ -141,3 +141,12 @@ def gamma_changes(plant: MatchedPlant, gamma: Float2D) -> dict[str, Any]:
             "blockdiag(Gamma_theta, Gamma_x, Gamma_r); this gain couples the blocks"
         )
     return changes
+
+
+def input_gamma(plant: MatchedPlant, gamma: Float2D) -> Float2D:
+    """The gain one input's estimate adapts with: ``gamma`` itself with one input; its first
+    block with several (every input's block has the same gain, ``kron(I_m, Gamma_1)``)."""
+    if plant.n_inputs == 1:
+        return gamma
+    w = plant.channel_width
+    return np.asarray(gamma)[:w, :w]

@@ -18,7 +18,7 @@ from .._typing import Float2D
 from ..design import Design
 from ..exceptions import ScenarioError
 from ..scenario_build import design_with
-from ..scenario_direct import gamma_changes
+from ..scenario_direct import gamma_changes, input_gamma
 from ..validation import as_positive_definite, describe
 from .registry import Option, Page, Study, StudyContext
 from .runs import RUN_COLUMNS, run_design
@@ -118,10 +118,25 @@ def _plain(value: Any) -> Any:
 
 
 def gamma_label(gamma: Float2D) -> str:
-    """``diag(2, 2)`` for a diagonal gain, else the matrix rows."""
+    """``diag(2, 2)`` for a diagonal gain, else the matrix rows. A diagonal of more than
+    :data:`LABEL_ENTRIES` entries writes a run of equal ones once with its count
+    (``diag(0.5, 0.25 x5)``), so a table cell or legend stays one short line."""
     if np.array_equal(gamma, np.diag(np.diag(gamma))):
-        return "diag(" + ", ".join(f"{v:g}" for v in np.diag(gamma)) + ")"
+        values = [f"{v:g}" for v in np.diag(gamma)]
+        if len(values) <= LABEL_ENTRIES:
+            return "diag(" + ", ".join(values) + ")"
+        runs: list[list[Any]] = []
+        for value in values:
+            if runs and runs[-1][0] == value:
+                runs[-1][1] += 1
+            else:
+                runs.append([value, 1])
+        return "diag(" + ", ".join(v if k == 1 else f"{v} x{k}" for v, k in runs) + ")"
     return "[" + "; ".join(", ".join(f"{v:g}" for v in row) for row in gamma) + "]"
+
+
+LABEL_ENTRIES = 4
+"""Diagonal entries a gain's label lists one by one (the lesson's ``diag(2, 2)``)."""
 
 
 def gain_sweep(
@@ -166,7 +181,7 @@ def gain_sweep(
     trajectories: dict[str, Any] = {}
     labels: list[str] = []
     for matrix in matrices:
-        label = gamma_label(matrix)
+        label = gamma_label(input_gamma(design.plant, matrix))
         if label in labels:
             raise ScenarioError(f"gammas: the gain {label} is listed twice")
         labels.append(label)
@@ -176,7 +191,7 @@ def gain_sweep(
             experiment="gain_sweep",
             run=label,
             law=variant.law.name,
-            gamma=[float(v) for v in np.diag(matrix)],
+            gamma=[float(v) for v in np.diag(input_gamma(design.plant, matrix))],
             dt=variant.simulation.dt,
         )
         rows.append(row)

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..design import Design
+from ..scenario_direct import input_gamma
 from ..simulation import Trajectory
 from ..simulation.run import nonfinite_error, run_metrics, run_raw, trajectory_from_raw
 
@@ -81,7 +82,7 @@ def design_labels(design: Design) -> dict[str, Any]:
     return {
         "scenario": design.name,
         "law": design.law.name,
-        "gamma": [float(v) for v in np.diag(design.gamma)],
+        "gamma": [float(v) for v in np.diag(input_gamma(design.plant, design.gamma))],
         "dt": design.simulation.dt,
         "command": command_text(design),
         "method": design.simulation.method,

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..experiments.gain_sweep import gamma_label
 from ..experiments.runs import command_text
+from ..scenario_direct import input_gamma
 from .style import number
 
 if TYPE_CHECKING:
@@ -81,7 +82,8 @@ def run_description(design: Design, *, varied: str = "") -> str:
     text = (
         f"Ran on scenario {design.name}: plant {plant_text(design)}; disturbance "
         f"{disturbance_text(design)}; command r = {command_text(design)}; law "
-        f"{design.law.describe()}, Gamma = {gamma_label(design.gamma)}; x(0) = "
+        f"{design.law.describe()}, Gamma = {gamma_label(input_gamma(design.plant, design.gamma))}"
+        f"{' (each input)' if design.plant.n_inputs > 1 else ''}; x(0) = "
         f"{number(design.initial_state.tolist(), 6)}, {integrator}, t_final = "
         f"{settings.t_final:g} s."
     )

@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from ...equations import adaptation_signal, adaptive_law, control_law_terms
 from ...experiments.gain_sweep import gamma_label
 from ...expressions import to_mathtext
+from ...scenario_direct import input_gamma
 from ..style import FONT, SMALL
 from ..style import matrix as _matrix
 from ..style import new_page as _page
@@ -31,7 +32,7 @@ if TYPE_CHECKING:
 
 __all__ = ["model_matrices", "title_page"]
 
-DETAILS_WIDTH = 105
+DETAILS_WIDTH = 85
 """Characters per line of the title page's settings (the column left of reproducibility)."""
 
 
@@ -208,7 +209,10 @@ def title_page(
     )
     y -= 0.045
     previous = ""
-    for label, equation in _model_equations(design, certificates):
+    equations = _model_equations(design, certificates)
+    # Several inputs print more lines (one control law and command per input): closer together.
+    step = 0.042 if design.plant.n_inputs == 1 else min(0.042, 0.40 / len(equations))
+    for label, equation in equations:
         tall = r"\dfrac" in equation
         if tall:
             y -= 0.012
@@ -216,7 +220,7 @@ def title_page(
             fig.text(0.05, y, label, fontsize=FONT, color="0.3", va="center")
         fig.text(0.19, y, equation, fontsize=FONT + 2, va="center")
         previous = label
-        y -= 0.054 if tall else 0.042
+        y -= (0.054 if step == 0.042 else step + 0.012) if tall else step
     if law.name != "gradient":
         fig.text(0.05, y, "law", fontsize=FONT, color="0.3", va="center")
         fig.text(
@@ -228,11 +232,8 @@ def title_page(
         )
         y -= 0.05
     settings = design.simulation
-    w = design.plant.channel_width
-    gamma_text = (
-        gamma_label(design.gamma)
-        if design.plant.n_inputs == 1
-        else f"{gamma_label(design.gamma[:w, :w])} (each input's)"
+    gamma_text = gamma_label(input_gamma(design.plant, design.gamma)) + (
+        " (each input's)" if design.plant.n_inputs > 1 else ""
     )
     details = [
         f"Gamma = {gamma_text},  Q = {gamma_label(design.Q)}",
