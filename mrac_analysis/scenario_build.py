@@ -33,6 +33,7 @@ from .design import TIME, Design
 from .estimate_bounds import design_box
 from .exceptions import ScenarioError
 from .laws import LAWS, law_from_options
+from .matched_inputs import with_ideal_input_gains
 from .reference import IdealGains, ReferenceModel, ideal_gains
 from .scenario_direct import DIRECT_KEYS, direct_adaptation
 from .scenario_source import (
@@ -61,7 +62,7 @@ from .scenario_tables import (
 )
 from .schema import TABLES, check_keys, set_key, table_keys
 from .structure_direct import with_ideal_gains
-from .structure_inputs import matching_gains, with_ideal_input_gains
+from .structure_inputs import matching_gains
 from .validation import as_positive_definite, as_text, as_vector, describe
 
 __all__ = [

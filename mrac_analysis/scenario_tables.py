@@ -16,15 +16,24 @@ import numpy as np
 import sympy
 
 from ._typing import Float1D
-from .command_table import CommandTable, table_from_command
 from .design import TIME, Actuator, Noise, SimulationSettings, Uncertainty
 from .exceptions import ScenarioError
 from .expressions import check_identifier, parse_expression
 from .limits import check_model_size, check_run, check_steps, limits_from_table
+from .scenario_command import command_expression, command_from_table
 from .scenario_parameters import parameter_entry
 from .schema import NOISE_KEYS, TABLES, check_keys
 from .structure import MatchedPlant, analyse_structure
-from .validation import as_number, as_vector, describe, printable, quote
+from .validation import (
+    as_number,
+    as_vector,
+    describe,
+    expression_text,
+    printable,
+    quote,
+    required,
+    string,
+)
 
 __all__ = [
     "MAX_EXPANDED_TERMS",
@@ -76,77 +85,6 @@ def table_of(doc: Mapping[str, Any], name: str, *, required: bool) -> dict[str, 
 
 def check_table(table: str, value: Mapping[str, Any]) -> None:
     check_keys(table, value, TABLES[table])
-
-
-def required(table: str, value: Mapping[str, Any], key: str) -> Any:
-    if key not in value:
-        raise ScenarioError(f"{table}.{key}: required key is missing")
-    return value[key]
-
-
-def string(value: Any, *, key: str) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(f"{key}: expected a string, got {describe(value)}")
-    return value
-
-
-def expression_text(value: Any, *, key: str) -> str:
-    """Expressions are strings; plain numbers are accepted and written as their repr."""
-    if isinstance(value, bool):
-        raise ScenarioError(f"{key}: expected an expression string, got {describe(value)}")
-    if isinstance(value, (int, float)):
-        return repr(as_number(value, key=key))
-    return string(value, key=key)
-
-
-def command_expression(value: Any, *, key: str, symbols: Mapping[str, sympy.Symbol]) -> sympy.Expr:
-    """A command ``r(t)``: an expression (or a plain number) of time ``t`` only.
-
-    ``symbols`` are the names the scenario defines (so that a state in a command is reported as
-    "depends on time only", not as an unknown name).
-    """
-    return parse_expression(
-        expression_text(value, key=key),
-        key=key,
-        symbols=symbols,
-        allowed=(TIME.name,),
-        rule="the command may depend on time 't' only",
-    )
-
-
-def command_from_table(
-    table: Mapping[str, Any], *, symbols: Mapping[str, sympy.Symbol], n_inputs: int = 1
-) -> tuple[sympy.Expr, CommandTable | None]:
-    """The checked ``[command]`` table: ``(r(t), None)`` for a formula, ``(table(t), table)`` for
-    a tabulated command (``table(t)`` is a placeholder the kernel never prints). With several
-    inputs ``r`` is a list of one formula per input (one formula alone is every input's),
-    returned as a column matrix."""
-    if n_inputs > 1:
-        if "t" in table or "table" in table:
-            raise ScenarioError(
-                f"command: a tabulated command drives one input; this plant has {n_inputs} "
-                f"inputs: give r as a list of {n_inputs} formulas of t"
-            )
-        listed = required("command", table, "r")
-        if not isinstance(listed, list):
-            listed = [listed] * n_inputs  # one formula: the same command for every input
-        if len(listed) != n_inputs:
-            raise ScenarioError(
-                f"command.r: the plant has {n_inputs} inputs, so r is a list of {n_inputs} "
-                f"formulas of t (one command per input), got {describe(listed)}"
-            )
-        return sympy.ImmutableMatrix(
-            [
-                command_expression(v, key=f"command.r[{k}]", symbols=symbols)
-                for k, v in enumerate(listed)
-            ]
-        ), None
-    tabulated = table_from_command(table)
-    if tabulated is not None:
-        return sympy.Function("table")(TIME), tabulated
-    return command_expression(
-        required("command", table, "r"), key="command.r", symbols=symbols
-    ), None
 
 
 def string_list(value: Any, *, key: str) -> list[str]:

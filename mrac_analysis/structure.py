@@ -18,9 +18,10 @@ import numpy as np
 import sympy
 
 from .exceptions import NotLinearInParametersError, StructureError, UnmatchedUncertaintyError
+from .matched_inputs import as_matched_plant
 from .matched_plant import MatchedPlant, as_float, exact_number, is_zero, same_function
 from .structure_direct import analyse_direct
-from .structure_inputs import analyse_inputs, as_matched_plant
+from .structure_inputs import analyse_inputs
 
 __all__ = ["MatchedPlant", "analyse_structure", "as_float", "exact_number", "same_function"]
 

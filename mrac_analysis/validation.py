@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import unicodedata
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -22,8 +23,11 @@ __all__ = [
     "as_text",
     "as_vector",
     "describe",
+    "expression_text",
     "printable",
     "quote",
+    "required",
+    "string",
     "unprintable_character",
 ]
 
@@ -196,3 +200,24 @@ def as_positive_definite(
             f"{key}: must be positive definite; its smallest eigenvalue is {eig[0]:.6g}"
         )
     return matrix, note
+
+
+def required(table: str, value: Mapping[str, Any], key: str) -> Any:
+    if key not in value:
+        raise ScenarioError(f"{table}.{key}: required key is missing")
+    return value[key]
+
+
+def string(value: Any, *, key: str) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(f"{key}: expected a string, got {describe(value)}")
+    return value
+
+
+def expression_text(value: Any, *, key: str) -> str:
+    """Expressions are strings; plain numbers are accepted and written as their repr."""
+    if isinstance(value, bool):
+        raise ScenarioError(f"{key}: expected an expression string, got {describe(value)}")
+    if isinstance(value, (int, float)):
+        return repr(as_number(value, key=key))
+    return string(value, key=key)

@@ -20,31 +20,8 @@ Carlo batches, and holds the lesson's equations:
   the law's ``post_step(ctx)`` after each estimator step (its projection and the discrete
   update of the law's own state, see ``laws._kernels``).
 
-Why it is shaped this way (speed at IEEE-exact results): numba reference-counts the arrays a
-function receives or creates, through runtime calls LLVM cannot remove, and a helper with
-branches and many array arguments pays them at every call. So the hot loop lives in one
-function: the four RK4 stages are evaluated inline in a loop, no array view is created (no
-``z[2 * n :]``, no ``noise[k]``: indices are passed, the estimate is copied into a small
-buffer), the law is called directly (bound at generation time), running metrics are local
-scalars, and the helpers it calls are small leaf functions, which numba keeps free of them.
-
-Why the structure is compiled in: the integrator (RK4 or the sampled estimator), the actuator
-mode and whether noise is added are module constants set by ``codegen`` (``K_SAMPLED``,
-``K_SAT_MODE``, ``K_HAS_NOISE``), so numba prunes the branches a design does not use: the
-lesson's kernel compiles about a fifth faster and runs 6 % faster than with run-time switches,
-at the price of one kernel per structure a study uses.
-
-Why so few helpers (compile time): numba compiles every called function on its own, at about
-50 ms each on the first run, and a first run compiles all of them. The controller is one
-helper (regressor, known term, error, ``e^T P b`` and the control law), the command memo,
-saturation and estimate copies are a few inline lines, and the generated model is printed as
-four functions; that cut the lesson's first-ever compile by about a fifth (benchmarks/). The
-branches that choose the noisy or noise-free state call the controller separately with each
-array: binding either array to one name made numba count references at every stage and cost
-35 % of the warm run.
-``error_model="numpy"`` lets a division by zero produce inf/nan, which the per-step finiteness
-check reports, instead of raising out of compiled code. No ``fastmath``: results are
-bit-identical to the previous kernel, run to run, and batch to single run.
+Why it is shaped this way: "The closed loop's shape" in docs/architecture.md. The controller
+and the pieces of several inputs are in ``_kernel_control.py``, appended before this text.
 """
 
 # The codes METHOD_* / SAT_*, the record columns AUX_* / N_AUX and the metric indices
@@ -52,55 +29,6 @@ bit-identical to the previous kernel, run to run, and batch to single run.
 # RK4 stage nodes c_s and weights w_s (the final combination is k1 + 2 k2 + 2 k3 + k4).
 RK4_NODES = (0.0, 0.5, 0.5, 1.0)
 RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
-
-
-@njit(error_model="numpy")
-def controller(x, t, calls, zs, Pb, kx, kr, r, phi, e):
-    """The controller at the state ``x`` it sees, with the reference state and the estimate read
-    from ``zs = [., xm, thetahat]`` and ``calls`` the model calls at ``x``: fills ``phi(x)`` and
-    ``e = x - xm`` and returns ``(u_cmd, sigma)``, the commanded control
-    ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` (section 3) and ``sigma = e^T P b``."""
-    n = N_STATES
-    u_cmd = kr * r - regressor(x, r, t, calls, phi)
-    sigma = 0.0
-    for i in range(n):
-        e[i] = x[i] - zs[n + i]
-        sigma += e[i] * Pb[i]
-        u_cmd += kx[i] * x[i]
-    for j in range(N_PARAMS):
-        u_cmd -= zs[2 * n + j] * phi[j]
-    return u_cmd, sigma
-
-
-@njit(error_model="numpy")
-def controller_inputs(x, t, calls, zs, Pb, r, phi, e, h, u_cmd, sigma):
-    """Several inputs (``N_INPUTS > 1``, the direct form): the controller of every input ``c``,
-    ``u_c = -h_c(x, t) - w_c^T omega`` with ``w_c`` the c-th block of the estimate in ``zs``
-    and ``omega = [Phi; -x; -r]`` (into ``phi``), and ``sigma_c = e^T (P B sgn(Lambda))_c``
-    (``Pb`` row-major, one entry per state and input); fills ``phi``, ``e``, ``h``,
-    ``u_cmd`` and ``sigma``."""
-    n = N_STATES
-    p = N_PARAMS
-    regressor(x, r, t, calls, phi, h)
-    for i in range(n):
-        e[i] = x[i] - zs[n + i]
-    for c in range(N_INPUTS):
-        s = 0.0
-        for i in range(n):
-            s += e[i] * Pb[i * N_INPUTS + c]
-        sigma[c] = s
-        u = -h[c]
-        for j in range(p):
-            u -= zs[2 * n + c * p + j] * phi[j]
-        u_cmd[c] = u
-
-
-@njit(error_model="numpy")
-def clip_inputs(u_cmd, limit, u):
-    """Several inputs: ``u`` is ``u_cmd`` clipped to ``+-limit`` entry by entry."""
-    for c in range(N_INPUTS):
-        v = u_cmd[c]
-        u[c] = limit if v > limit else (-limit if v < -limit else v)
 
 
 @njit(cache=True, error_model="numpy")
@@ -152,27 +80,15 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
         state[i] = law_state0[i]
     calls = np.zeros(N_CALLS)
     meas_calls = np.zeros(N_CALLS)
-    # Several inputs (N_INPUTS > 1; numba prunes every use for one input): per input the
-    # command (memo, sample, stage), known term, control, command and sigma at the sample and at
-    # the stage, and sigma at the sample for the law's post_step.
-    rm_v = np.zeros(N_INPUTS)
-    r_v = np.zeros(N_INPUTS)
-    rs_v = np.zeros(N_INPUTS)
-    h_v = np.zeros(N_INPUTS)
-    u_v = np.zeros(N_INPUTS)
-    ucmd_v = np.zeros(N_INPUTS)
-    sigma_v = np.zeros(N_INPUTS)
-    us_v = np.zeros(N_INPUTS)
-    ucmds_v = np.zeros(N_INPUTS)
-    sigmas_v = np.zeros(N_INPUTS)
-    sigma_k_v = np.zeros(N_INPUTS)
-    uh_v = np.zeros(N_INPUTS)
-    ucmdh_v = np.zeros(N_INPUTS)
-    sigmah_v = np.zeros(N_INPUTS)
+    # Several inputs (N_INPUTS > 1; numba prunes every use for one input): the per-input
+    # signals, one row IN_* each, and the buffers the helpers of _kernel_inputs.py share.
+    iv = np.zeros((N_IV, N_INPUTS))
+    if N_INPUTS > 1:
+        work = (xmeas, calls, meas_calls, phi, e, x_seen, e_k, phi_k, theta_hat, thdot, state, filt)
     # The command is reused when its time repeats bitwise (RK4 evaluates the midpoint twice,
     # and a step's end is often exactly the next step's start).
     t_memo = np.nan
-    r_memo = 0.0
+    r_memo = command(0.0)  # typed as the command (a tuple with several inputs)
     # K_CMD_JUMPS: the command jumps at the grid steps jump_steps (sorted): the step that ends
     # on a jump reads its last stage just before it (the left limit), the step that starts on
     # one its first stage just after it, so RK4 integrates each piece as the smooth function
@@ -212,101 +128,15 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                 starts_on_jump = jump_steps[jump_next] == k
                 ends_on_jump = jump_steps[jump_next] == k + 1
         if starts_on_jump:
-            if N_INPUTS == 1:
-                r_memo = command(t + jump_shift)
-            else:
-                commands(t + jump_shift, rm_v)
+            r_memo = command(t + jump_shift)
             t_memo = t
         elif t != t_memo:
-            if N_INPUTS == 1:
-                r_memo = command(t)
-            else:
-                commands(t, rm_v)
+            r_memo = command(t)
             t_memo = t
         r = r_memo
-        for c in range(N_INPUTS if N_INPUTS > 1 else 0):
-            r_v[c] = rm_v[c]
         model_calls(z, calls)
         if N_INPUTS > 1 and (not K_SAMPLED or k % sample_ratio == 0):
-            # Several inputs: every input's control at the sample; with the sampled estimator
-            # each input's block takes its Euler step first (section 8.1), then the control.
-            if K_HAS_NOISE:
-                for i in range(n):
-                    xmeas[i] = z[i] + noise[noise_row, i]
-                model_calls(xmeas, meas_calls)
-                controller_inputs(xmeas, t, meas_calls, z, Pb, r_v, phi, e, h_v, ucmd_v, sigma_v)
-            else:
-                controller_inputs(z, t, calls, z, Pb, r_v, phi, e, h_v, ucmd_v, sigma_v)
-            clip_inputs(ucmd_v, limit, u_v)
-            if K_SAMPLED or K_LAW_POST:
-                for i in range(n):
-                    x_seen[i] = xmeas[i] if K_HAS_NOISE else z[i]
-            if not K_SAMPLED and K_LAW_POST:
-                for i in range(n):
-                    e_k[i] = e[i]
-                for j in range(p):
-                    phi_k[j] = phi[j]
-                for c in range(N_INPUTS):
-                    sigma_k_v[c] = sigma_v[c]
-            if K_SAMPLED:
-                for c in range(N_INPUTS):
-                    if K_SAT_MODE == SAT_FREEZE and u_v[c] != ucmd_v[c]:
-                        continue
-                    off = 2 * n + c * p
-                    for j in range(p):
-                        theta_hat[j] = z[off + j]
-                    law_update(
-                        LawContext(
-                            t,
-                            x_seen,
-                            r_v[c],
-                            u_v[c],
-                            e,
-                            sigma_v[c],
-                            phi,
-                            theta_hat,
-                            state,
-                            gamma,
-                            law_params,
-                            ts,
-                            filt,
-                        ),
-                        thdot,
-                    )
-                    for j in range(p):
-                        theta_hat[j] += ts * thdot[j]
-                    if K_LAW_POST:
-                        law_post(
-                            LawContext(
-                                t,
-                                x_seen,
-                                r_v[c],
-                                u_v[c],
-                                e,
-                                sigma_v[c],
-                                phi,
-                                theta_hat,
-                                state,
-                                gamma,
-                                law_params,
-                                ts,
-                                filt,
-                            )
-                        )
-                    for j in range(p):
-                        z[off + j] = theta_hat[j]
-                # The control with the updated estimates (sigma stays the sample's).
-                if K_HAS_NOISE:
-                    controller_inputs(
-                        xmeas, t, meas_calls, z, Pb, r_v, phi, e, h_v, ucmd_v, sigmas_v
-                    )
-                else:
-                    controller_inputs(z, t, calls, z, Pb, r_v, phi, e, h_v, ucmd_v, sigmas_v)
-                clip_inputs(ucmd_v, limit, u_v)
-                for c in range(N_INPUTS):
-                    uh_v[c] = u_v[c]
-                    ucmdh_v[c] = ucmd_v[c]
-                    sigmah_v[c] = sigma_v[c]
+            sample_inputs(t, noise_row, r, z, iv, work, noise, Pb, gamma, law_params, limit, ts)
         elif N_INPUTS == 1 and (not K_SAMPLED or k % sample_ratio == 0):
             if K_HAS_NOISE:
                 for i in range(n):
@@ -384,9 +214,9 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             u_cmd = ucmd_hold
             sigma = sigma_hold
             for c in range(N_INPUTS if N_INPUTS > 1 else 0):
-                u_v[c] = uh_v[c]
-                ucmd_v[c] = ucmdh_v[c]
-                sigma_v[c] = sigmah_v[c]
+                iv[IN_U, c] = iv[IN_UH, c]
+                iv[IN_UCMD, c] = iv[IN_UCMDH, c]
+                iv[IN_SIGMA, c] = iv[IN_SIGMAH, c]
         # Metrics on the true tracking error e = x - xm (not the measured one).
         e2 = 0.0
         for i in range(n):
@@ -409,9 +239,9 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
         else:
             saturated = False
             for c in range(N_INPUTS):
-                if abs(u_v[c]) > peak_u:
-                    peak_u = abs(u_v[c])
-                saturated = saturated or u_v[c] != ucmd_v[c]
+                if abs(iv[IN_U, c]) > peak_u:
+                    peak_u = abs(iv[IN_U, c])
+                saturated = saturated or iv[IN_U, c] != iv[IN_UCMD, c]
         if th_norm > max_theta:
             max_theta = th_norm
         if k < n_steps and saturated:
@@ -434,10 +264,10 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             else:
                 # One column per input for each AUX_* signal, in blocks of N_INPUTS.
                 for c in range(N_INPUTS):
-                    rec_aux[n_rec, AUX_U * N_INPUTS + c] = u_v[c]
-                    rec_aux[n_rec, AUX_U_CMD * N_INPUTS + c] = ucmd_v[c]
-                    rec_aux[n_rec, AUX_SIGMA * N_INPUTS + c] = sigma_v[c]
-                    rec_aux[n_rec, AUX_R * N_INPUTS + c] = r_v[c]
+                    rec_aux[n_rec, AUX_U * N_INPUTS + c] = iv[IN_U, c]
+                    rec_aux[n_rec, AUX_U_CMD * N_INPUTS + c] = iv[IN_UCMD, c]
+                    rec_aux[n_rec, AUX_SIGMA * N_INPUTS + c] = iv[IN_SIGMA, c]
+                    rec_aux[n_rec, AUX_R * N_INPUTS + c] = r[c]
             n_rec += 1
         if k == n_steps:
             break
@@ -455,53 +285,22 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                 for i in range(m):
                     ztmp[i] = z[i]
                 for c in range(N_INPUTS if N_INPUTS > 1 else 0):
-                    rs_v[c] = r_v[c]
-                    us_v[c] = u_v[c]
-                    ucmds_v[c] = ucmd_v[c]
-                    sigmas_v[c] = sigma_v[c]
+                    for row in range(3):  # the stage starts from the sample's values
+                        iv[IN_US + row, c] = iv[IN_U + row, c]
             else:
                 step = RK4_NODES[s] * dt
                 for i in range(m):
                     ztmp[i] = z[i] + step * kd[i]
                 if K_CMD_JUMPS and ends_on_jump and s == 3:
-                    if N_INPUTS == 1:
-                        r_stage = command(ts_stage - jump_shift)
-                    else:
-                        commands(ts_stage - jump_shift, rs_v)
+                    r_stage = command(ts_stage - jump_shift)
                 else:
                     if ts_stage != t_memo:
-                        if N_INPUTS == 1:
-                            r_memo = command(ts_stage)
-                        else:
-                            commands(ts_stage, rm_v)
+                        r_memo = command(ts_stage)
                         t_memo = ts_stage
                     r_stage = r_memo
-                    for c in range(N_INPUTS if N_INPUTS > 1 else 0):
-                        rs_v[c] = rm_v[c]
                 model_calls(ztmp, calls)
                 if N_INPUTS > 1 and not K_SAMPLED:
-                    if K_HAS_NOISE:
-                        for i in range(n):
-                            xmeas[i] = ztmp[i] + noise[noise_row, i]
-                        model_calls(xmeas, meas_calls)
-                        controller_inputs(
-                            xmeas,
-                            ts_stage,
-                            meas_calls,
-                            ztmp,
-                            Pb,
-                            rs_v,
-                            phi,
-                            e,
-                            h_v,
-                            ucmds_v,
-                            sigmas_v,
-                        )
-                    else:
-                        controller_inputs(
-                            ztmp, ts_stage, calls, ztmp, Pb, rs_v, phi, e, h_v, ucmds_v, sigmas_v
-                        )
-                    clip_inputs(ucmds_v, limit, us_v)
+                    stage_inputs(ztmp, ts_stage, noise_row, r_stage, iv, work, noise, Pb, limit)
                 elif N_INPUTS == 1 and not K_SAMPLED:
                     if K_HAS_NOISE:
                         for i in range(n):
@@ -522,14 +321,14 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             if N_INPUTS == 1:
                 plant_rhs(ztmp, u_stage, theta, ts_stage, calls, kd)
             else:
-                plant_rhs(ztmp, us_v, theta, ts_stage, calls, kd)
+                plant_rhs(ztmp, iv[IN_US], theta, ts_stage, calls, kd)
             for i in range(n):
                 if N_INPUTS == 1:
                     model = bm[i] * r_stage
                 else:
                     model = 0.0
                     for c in range(N_INPUTS):
-                        model += bm[i * N_INPUTS + c] * rs_v[c]
+                        model += bm[i * N_INPUTS + c] * r_stage[c]
                 for q in range(n):
                     model += Am[i, q] * ztmp[n + q]
                 if K_SAT_MODE == SAT_HEDGE:
@@ -537,43 +336,13 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                         model += b[i] * (u_stage - ucmd_stage)
                     else:
                         for c in range(N_INPUTS):
-                            model += b[i * N_INPUTS + c] * (us_v[c] - ucmds_v[c])
+                            model += b[i * N_INPUTS + c] * (iv[IN_US, c] - iv[IN_UCMDS, c])
                 kd[n + i] = model
             if K_FILTER and not K_SAMPLED:
                 for j in range(N_FILTER):
                     filt[j] = ztmp[2 * n + pw + j]
             if N_INPUTS > 1:
-                # Each input's block runs the law with its own sigma_c (the same Gamma); a
-                # frozen input's block holds still while that input saturates.
-                x_stage = xmeas if K_HAS_NOISE else ztmp
-                for c in range(N_INPUTS):
-                    off = 2 * n + c * p
-                    if K_SAMPLED or (K_SAT_MODE == SAT_FREEZE and us_v[c] != ucmds_v[c]):
-                        for j in range(p):
-                            kd[off + j] = 0.0
-                        continue
-                    for j in range(p):
-                        theta_hat[j] = ztmp[off + j]
-                    law_update(
-                        LawContext(
-                            ts_stage,
-                            x_stage,
-                            rs_v[c],
-                            us_v[c],
-                            e,
-                            sigmas_v[c],
-                            phi,
-                            theta_hat,
-                            state,
-                            gamma,
-                            law_params,
-                            dt,
-                            filt,
-                        ),
-                        thdot,
-                    )
-                    for j in range(p):
-                        kd[off + j] = thdot[j]
+                law_inputs(ts_stage, ztmp, kd, r_stage, iv, work, gamma, law_params, dt)
             elif not K_SAMPLED and not (K_SAT_MODE == SAT_FREEZE and u_stage != ucmd_stage):
                 for j in range(p):
                     theta_hat[j] = ztmp[2 * n + j]
@@ -635,29 +404,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
         for i in range(m):
             z[i] = z[i] + (dt / 6.0) * acc[i]
         if N_INPUTS > 1 and K_LAW_POST:
-            for c in range(N_INPUTS):
-                off = 2 * n + c * p
-                for j in range(p):
-                    theta_hat[j] = z[off + j]
-                law_post(
-                    LawContext(
-                        t,
-                        x_seen,
-                        r_v[c],
-                        u_v[c],
-                        e_k,
-                        sigma_k_v[c],
-                        phi_k,
-                        theta_hat,
-                        state,
-                        gamma,
-                        law_params,
-                        dt,
-                        filt,
-                    )
-                )
-                for j in range(p):
-                    z[off + j] = theta_hat[j]
+            post_inputs(t, z, r, iv, work, gamma, law_params, dt)
         elif not K_SAMPLED and K_LAW_POST:
             for j in range(p):
                 theta_hat[j] = z[2 * n + j]

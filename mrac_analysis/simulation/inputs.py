@@ -25,12 +25,12 @@ from ..exceptions import ScenarioError
 from .codegen import KernelStructure, command_has_jumps
 from .kernels import kernel_lyapunov_matrix
 from .signature import BATCH_ARGS, KERNEL_ARGS, METHODS, SATURATION, KernelArg, check_fields
+from .support import check_several_inputs
 
 __all__ = [
     "BatchInputs",
     "KernelInputs",
     "check_inputs",
-    "check_several_inputs",
     "check_structure",
     "kernel_inputs",
     "own_array",
@@ -345,23 +345,6 @@ def own_array(value: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """A writable C-ordered float64 copy: a design's arrays are read-only, which numba compiles
     as a type of its own (a second kernel signature), and the kernel must never hold them."""
     return np.array(value, dtype=np.float64, order="C", copy=True)
-
-
-def check_several_inputs(design: Design) -> None:
-    """ScenarioError (exit 2), naming the key, for what the closed loop of several inputs does
-    not do yet: a law with filters or a state of its own."""
-    plant = design.plant
-    if plant.n_inputs == 1:
-        return
-    names = ", ".join(u.name for u in plant.inputs)
-    what = f"with {plant.n_inputs} inputs ({names})"
-    law = design.law
-    if law.filters or law.state_size(plant.n_states, plant.channel_width):
-        raise ScenarioError(
-            f"adaptation.law: {what} each input's estimate runs the law on its own, which "
-            f"law '{law.name}' (filters or a state of its own) does not support yet; use "
-            "gradient, sigma, emod, projection, deadzone or normalized"
-        )
 
 
 def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInputs:
