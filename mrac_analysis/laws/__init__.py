@@ -15,6 +15,7 @@ from typing import Any
 from ..exceptions import ScenarioError
 from ..schema import suggestion
 from .base import AdaptiveLaw, LawSymbols
+from .concurrent import ConcurrentLearning
 from .deadzone import DeadZone
 from .emod import EModification
 from .gradient import Gradient
@@ -27,6 +28,7 @@ from .sigma import SigmaModification
 __all__ = [
     "LAWS",
     "AdaptiveLaw",
+    "ConcurrentLearning",
     "DeadZone",
     "EModification",
     "Gradient",
@@ -112,6 +114,7 @@ for _cls in (
     DeadZone,
     Normalized,
     MITRule,
+    ConcurrentLearning,
 ):
     register_law(_cls)
 

@@ -46,6 +46,7 @@ if TYPE_CHECKING:
     import sympy
 
     from ..design import Design
+    from ..matched_plant import MatchedPlant
 
 __all__ = [
     "AdaptiveLaw",
@@ -174,6 +175,12 @@ class AdaptiveLaw(ABC):
         """Option sets under which the law performs the gradient law's floating-point operations
         (its modification switched off); empty when there are none."""
         return ()
+
+    def for_plant(self, plant: MatchedPlant) -> AdaptiveLaw:
+        """The law as it runs on ``plant`` (the structure analysis' result): a law that needs
+        the plant's known part (concurrent learning: ``A``, ``b``) returns a copy bound to it,
+        or raises :class:`ScenarioError` for a plant it cannot run on. Default: ``self``."""
+        return self
 
     def pack(self, n_parameters: int) -> Float1D:
         """The law's options as the float vector handed to :attr:`update`: every option in
