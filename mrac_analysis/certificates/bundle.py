@@ -17,6 +17,7 @@ from .decrease import DECREASE, DecreaseCertificate
 from .excitation import EXCITATION, ExcitationCertificate
 from .lmi import LMI, LMICertificate
 from .lyapunov import LYAPUNOV, LyapunovCertificate
+from .rank_condition import RANK_CONDITION
 from .registry import CERTIFICATES, CertificateKind, CertifyContext, register_certificate
 
 if TYPE_CHECKING:
@@ -25,7 +26,7 @@ if TYPE_CHECKING:
 
 # The built-in certificates, in the order certify computes, prints and stores them; a
 # certificate from elsewhere is one register_certificate call (appended after these).
-for _kind in (LYAPUNOV, LMI, EXCITATION, DECREASE):
+for _kind in (LYAPUNOV, LMI, EXCITATION, DECREASE, RANK_CONDITION):
     register_certificate(_kind)
 
 __all__ = ["CertificateSet", "certify", "software_versions"]
@@ -242,7 +243,7 @@ def certify(
     check_excitation(design.simulation.n_recorded, design.plant.n_parameters, limits)
     run = simulate(design) if trajectory is None else trajectory
     context = CertifyContext(design=design, run=run, solver=solver, pe_window=pe_window)
-    kinds = tuple(CERTIFICATES.values())
+    kinds = tuple(k for k in CERTIFICATES.values() if k.applies is None or k.applies(design))
     return CertificateSet(
         design=design,
         certificates={kind.name: kind.compute(context) for kind in kinds},

@@ -66,12 +66,16 @@ class CertificateKind:
     counts : bool
         Whether a certificate that does not verify makes ``certify`` exit 1. Persistent excitation
         does not (it is a property of the command, not of stability): ``--require-pe`` counts it.
+    applies : callable, optional
+        ``applies(design) -> bool``: whether the certificate belongs to the design at all (the
+        rank condition only to a concurrent-learning design); None: to every design.
     """
 
     name: str
     json_key: str
     compute: Callable[[CertifyContext], Certificate]
     counts: bool = True
+    applies: Callable[[Design], bool] | None = None
 
 
 CERTIFICATES: dict[str, CertificateKind] = {}
