@@ -151,7 +151,7 @@ def test_a_constant_stack_gives_linear_error_dynamics_with_an_eigenvalue_rate() 
     slowest = float(np.min(np.linalg.eigvals(M).real))
     assert slowest == pytest.approx(0.7 * g * np.linalg.eigvalsh(S)[0], rel=1e-12)
     # theta tilde along the slowest eigenvector of the solution decays at exactly that rate
-    w, vecs = np.linalg.eigh(S)
+    _, vecs = np.linalg.eigh(S)
     t = np.linspace(0.0, 3.0, 301)
     error = np.array([np.linalg.norm(expm(-M * tk) @ vecs[:, 0]) for tk in t])
     assert measured_rate(t, error + 1e-300, 0.0) == pytest.approx(slowest, rel=1e-9)
@@ -163,7 +163,7 @@ def test_done_when_ratios(lesson: ma.Design, zero_cl, nominal_cl) -> None:
     gradient law's on the nominal lesson, and with zero command within 2x of the ideal
     controller's (thetahat = theta held: with zero command the gradient law's wrong estimate
     makes the loop decay faster than the reference model it is meant to follow)."""
-    for (design, run), extra, factor in ((zero_cl, ZERO, 100.0), (nominal_cl, {}, 10.0)):
+    for (_, run), extra, factor in ((zero_cl, ZERO, 100.0), (nominal_cl, {}, 10.0)):
         gradient = ma.simulate(design_with(lesson, extra)).metrics()
         cl = run.metrics()
         assert cl.final_parameter_error * factor <= gradient.final_parameter_error
@@ -237,7 +237,7 @@ def test_oracle_certificate_bound(zero_cl) -> None:
 
 
 def test_refuses_the_direct_form_by_name() -> None:
-    with pytest.raises(ScenarioError, match="concurrent-learning.*known input gain"):
+    with pytest.raises(ScenarioError, match=r"concurrent-learning.*known input gain"):
         design_with(ma.load_scenario("wing-rock-direct"), LAW)
 
 
