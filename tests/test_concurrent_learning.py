@@ -23,7 +23,7 @@ from mrac_analysis.certificates.rank_condition import measured_rate, rank_condit
 from mrac_analysis.certificates.stack_history import stack_history
 from mrac_analysis.exceptions import ScenarioError
 from mrac_analysis.laws._kernels import law_context
-from mrac_analysis.laws.concurrent_state import H_COUNT
+from mrac_analysis.laws.concurrent_kernels import H_COUNT
 from mrac_analysis.scenario import design_with
 
 LAW = {"adaptation.law": "concurrent-learning"}

@@ -29,7 +29,8 @@ from mrac_analysis.certificates import (
 from mrac_analysis.cli import main
 from mrac_analysis.scenario import design_with
 
-BUILT_IN = ["lyapunov", "lmi", "excitation", "decrease"]
+BUILT_IN = ["lyapunov", "lmi", "excitation", "decrease", "rank_condition"]
+ON_THE_LESSON = ["lyapunov", "lmi", "excitation", "decrease"]  # rank_condition: its law only
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -85,7 +86,7 @@ def test_the_registry_is_restored() -> None:
 
 def test_certify_computes_prints_and_stores_the_registered_certificate(registered, short):
     certificates = ma.certify(short)
-    assert list(certificates.certificates) == [*BUILT_IN, "estimate_bound"]
+    assert list(certificates.certificates) == [*ON_THE_LESSON, "estimate_bound"]
     found = certificates["estimate_bound"]
     assert isinstance(found, EstimateBoundCertificate)
     # Computed from the nominal run certify simulated: the same as from a run of our own.
@@ -115,7 +116,7 @@ def test_a_failing_registered_certificate_fails_certify(registered, short, capsy
 
 
 def test_without_registration_certify_has_only_the_built_in_certificates(short):
-    assert list(ma.certify(short).certificates) == BUILT_IN
+    assert list(ma.certify(short).certificates) == ON_THE_LESSON
 
 
 def test_registration_refuses_a_taken_name_or_key(registered):

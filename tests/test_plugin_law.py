@@ -90,6 +90,7 @@ def test_the_registry_is_restored() -> None:
         "dead-zone",
         "normalized",
         "mit",
+        "concurrent-learning",
     ]
     # The comparison of issue 4 (normalized has no Lyapunov guarantee in direct MRAC).
     assert default_laws() == ("gradient", "projection", "sigma", "e-mod", "dead-zone")

@@ -74,7 +74,7 @@ def stack_history(design: Design, run: Trajectory | None = None) -> StackHistory
     """
     from ..laws._kernels import LawContext
     from ..laws.concurrent import ConcurrentLearning
-    from ..laws.concurrent_state import H_COUNT, H_EVENTS, H_LAMBDA
+    from ..laws.concurrent_kernels import H_COUNT, H_EVENTS, H_LAMBDA
     from ..scenario_build import design_with
     from ..simulation import simulate
     from ..simulation.inputs import kernel_inputs
@@ -169,7 +169,7 @@ def stack_history(design: Design, run: Trajectory | None = None) -> StackHistory
 def _compiled_post_step() -> Any:
     """The law's ``post_step`` compiled by numba (as the kernel compiles it, not inlined), or
     the plain Python function when numba is missing: the same code either way."""
-    from ..laws.concurrent import concurrent_post_step
+    from ..laws.concurrent_kernels import concurrent_post_step
 
     global _POST_STEP
     if _POST_STEP is None:

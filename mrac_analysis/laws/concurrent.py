@@ -29,14 +29,12 @@ that exceeds the current ``lambda_min`` (Chowdhary & Johnson 2011's singular-val
 algorithm), so ``lambda_min(S)`` never decreases. ``bound`` adds the exact projection onto the ball
 ``||thetahat|| <= bound`` after every step (projection's ``method = "exact"``).
 
-``lambda_min`` is computed by cyclic Jacobi rotations written into ``post_step`` itself (the
-kernel compiles a law function with the shared helpers only, and numba's LAPACK bindings would
-add scipy's to every compile).
+The numba functions are in :mod:`~mrac_analysis.laws.concurrent_kernels`, the layout of the
+packed options and the state in :mod:`~mrac_analysis.laws.concurrent_state`.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
@@ -45,32 +43,9 @@ import numpy as np
 
 from .._typing import Float1D
 from ..exceptions import ScenarioError
-from ._kernels import LawContext, gamma_phi
 from .base import AdaptiveLaw, LawSymbols
-from .concurrent_state import (
-    H_COUNT,
-    H_EVENTS,
-    H_HEAD,
-    H_LAMBDA,
-    H_LAST_EVENT,
-    H_SEEN,
-    P_BOUND,
-    P_D,
-    P_GC,
-    P_MODE,
-    P_MODEL,
-    P_N,
-    P_NOV,
-    P_OFF_LAST,
-    P_OFF_RING,
-    P_OFF_S,
-    P_OFF_STACK,
-    P_OFF_V,
-    P_OFF_WORK,
-    P_STACK,
-    StateLayout,
-    pack_params,
-)
+from .concurrent_kernels import concurrent_post_step, concurrent_update
+from .concurrent_state import StateLayout, pack_params
 from .options import CHOICE, NONNEGATIVE, POSITIVE, Option
 
 if TYPE_CHECKING:
@@ -79,237 +54,6 @@ if TYPE_CHECKING:
     from ..matched_plant import MatchedPlant
 
 __all__ = ["ConcurrentLearning", "concurrent_post_step", "concurrent_update"]
-
-_EXACT = 1.0
-_JACOBI_SWEEPS = 30
-
-
-def concurrent_update(ctx: LawContext, out: Float1D) -> None:
-    """``out = Gamma (phi sigma - gamma_c (S thetahat - v))`` with ``S = sum phi_j phi_j^T`` and
-    ``v = sum phi_j Delta_j`` kept in the state (so ``S thetahat - v = sum phi_j eps_j``)."""
-    gamma_phi(ctx.gamma, ctx.phi, ctx.sigma, out)
-    st = ctx.state
-    if st.shape[0] == 0 or st[H_COUNT] == 0.0:
-        return
-    params, theta_hat, gamma = ctx.params, ctx.theta_hat, ctx.gamma
-    p = theta_hat.shape[0]
-    gc = params[P_GC]
-    off_s = int(params[P_OFF_S])
-    off_v = int(params[P_OFF_V])
-    for i in range(p):
-        acc = 0.0
-        for k in range(p):
-            w = -st[off_v + k]
-            for j in range(p):
-                w += st[off_s + k * p + j] * theta_hat[j]
-            acc += gamma[i, k] * w
-        out[i] -= gc * acc
-
-
-def concurrent_post_step(ctx: LawContext) -> None:
-    """Record the sample, offer the (delayed) candidate to the stack, then project (``bound``)."""
-    st = ctx.state
-    params = ctx.params
-    n = int(params[P_N])
-    if st.shape[0] == 0 or n == 0:
-        return
-    theta_hat = ctx.theta_hat
-    p = theta_hat.shape[0]
-    x, phi = ctx.x, ctx.phi
-    size = int(params[P_STACK])
-    d = int(params[P_D])
-    exact = params[P_MODE] == _EXACT
-    width = 1 if exact else 2 * d + 1
-    row_len = n + p + 2
-    off_s = int(params[P_OFF_S])
-    off_v = int(params[P_OFF_V])
-    off_last = int(params[P_OFF_LAST])
-    off_stack = int(params[P_OFF_STACK])
-    off_ring = int(params[P_OFF_RING])
-    off_work = int(params[P_OFF_WORK])
-    # The ring of past samples: [t, u, x (n), phi (p)] per row, the newest at H_HEAD.
-    head = int(st[H_HEAD])
-    head = head + 1 if head + 1 < width else 0
-    if st[H_SEEN] == 0.0:
-        head = 0
-    st[H_HEAD] = head
-    row = off_ring + head * row_len
-    st[row] = ctx.t
-    st[row + 1] = ctx.u
-    for i in range(n):
-        st[row + 2 + i] = x[i]
-    for j in range(p):
-        st[row + 2 + n + j] = phi[j]
-    if st[H_SEEN] < width:
-        st[H_SEEN] += 1.0
-    if st[H_SEEN] >= width:
-        # The candidate: the middle row (d steps old; the newest with exact derivatives).
-        mid = head - (width // 2)
-        if mid < 0:
-            mid += width
-        crow = off_ring + mid * row_len
-        norm2 = 0.0
-        diff2 = 0.0
-        for j in range(p):
-            f = st[crow + 2 + n + j]
-            norm2 += f * f
-            dv = f - st[off_last + j]
-            diff2 += dv * dv
-        nov = params[P_NOV]
-        if norm2 > 0.0 and (st[H_EVENTS] == 0.0 or diff2 >= nov * nov * norm2):
-            for j in range(p):
-                st[off_last + j] = st[crow + 2 + n + j]
-            delta = 0.0
-            off_a = P_MODEL
-            off_b = P_MODEL + n * n
-            off_th = off_b + n
-            if exact:
-                for j in range(p):
-                    delta += params[off_th + j] * st[crow + 2 + n + j]
-            else:
-                # Least-squares slope over the window, centred on the candidate.
-                t0 = st[off_ring + (mid - d + width) % width * row_len]
-                t1 = st[off_ring + (mid + d) % width * row_len]
-                step = (t1 - t0) / (2.0 * d)
-                denom = 0.0
-                for m in range(1, d + 1):
-                    denom += 2.0 * m * m
-                for i in range(n):
-                    slope = 0.0
-                    for m in range(1, d + 1):
-                        up = off_ring + (mid + m) % width * row_len
-                        down = off_ring + (mid - m + width) % width * row_len
-                        slope += m * (st[up + 2 + i] - st[down + 2 + i])
-                    xdot = slope / (denom * step)
-                    for q in range(n):
-                        xdot -= params[off_a + i * n + q] * st[crow + 2 + q]
-                    delta += params[off_b + i] * xdot
-                delta -= st[crow + 1]
-            count = int(st[H_COUNT])
-            slot = -1
-            lam_best = st[H_LAMBDA]
-            if count < size:
-                slot = count
-            else:
-                # Try every replacement: S - phi_k phi_k^T + phi_c phi_c^T, keep the best.
-                for k in range(size):
-                    krow = off_stack + k * (p + 2)
-                    for a in range(p):
-                        for c in range(p):
-                            st[off_work + a * p + c] = (
-                                st[off_s + a * p + c]
-                                - st[krow + a] * st[krow + c]
-                                + st[crow + 2 + n + a] * st[crow + 2 + n + c]
-                            )
-                    for _ in range(_JACOBI_SWEEPS):
-                        off = 0.0
-                        scale = 0.0
-                        for a in range(p):
-                            scale += abs(st[off_work + a * p + a])
-                            for c in range(a + 1, p):
-                                off += abs(st[off_work + a * p + c])
-                        if off <= 1e-15 * scale or off == 0.0:
-                            break
-                        for a in range(p - 1):
-                            for c in range(a + 1, p):
-                                apq = st[off_work + a * p + c]
-                                if apq == 0.0:
-                                    continue
-                                tau = (st[off_work + c * p + c] - st[off_work + a * p + a]) / (
-                                    2.0 * apq
-                                )
-                                t = 1.0 / (abs(tau) + math.sqrt(1.0 + tau * tau))
-                                if tau < 0.0:
-                                    t = -t
-                                cs = 1.0 / math.sqrt(1.0 + t * t)
-                                sn = t * cs
-                                for q in range(p):
-                                    akp = st[off_work + q * p + a]
-                                    akq = st[off_work + q * p + c]
-                                    st[off_work + q * p + a] = cs * akp - sn * akq
-                                    st[off_work + q * p + c] = sn * akp + cs * akq
-                                for q in range(p):
-                                    apk = st[off_work + a * p + q]
-                                    aqk = st[off_work + c * p + q]
-                                    st[off_work + a * p + q] = cs * apk - sn * aqk
-                                    st[off_work + c * p + q] = sn * apk + cs * aqk
-                    lam = st[off_work]
-                    for a in range(1, p):
-                        if st[off_work + a * p + a] < lam:
-                            lam = st[off_work + a * p + a]
-                    if lam > lam_best:
-                        lam_best = lam
-                        slot = k
-            if slot >= 0:
-                srow = off_stack + slot * (p + 2)
-                if slot < count:
-                    for a in range(p):
-                        st[off_v + a] -= st[srow + a] * st[srow + p]
-                        for c in range(p):
-                            st[off_s + a * p + c] -= st[srow + a] * st[srow + c]
-                for a in range(p):
-                    st[srow + a] = st[crow + 2 + n + a]
-                st[srow + p] = delta
-                st[srow + p + 1] = st[crow]
-                for a in range(p):
-                    st[off_v + a] += st[srow + a] * delta
-                    for c in range(p):
-                        st[off_s + a * p + c] += st[srow + a] * st[srow + c]
-                if slot == count:
-                    st[H_COUNT] = count + 1.0
-                st[H_EVENTS] += 1.0
-                st[H_LAST_EVENT] = st[crow]
-                if count + 1 >= p or slot < count:
-                    # lambda_min of the new S (the same Jacobi sweeps, on a copy).
-                    for a in range(p * p):
-                        st[off_work + a] = st[off_s + a]
-                    for _ in range(_JACOBI_SWEEPS):
-                        off = 0.0
-                        scale = 0.0
-                        for a in range(p):
-                            scale += abs(st[off_work + a * p + a])
-                            for c in range(a + 1, p):
-                                off += abs(st[off_work + a * p + c])
-                        if off <= 1e-15 * scale or off == 0.0:
-                            break
-                        for a in range(p - 1):
-                            for c in range(a + 1, p):
-                                apq = st[off_work + a * p + c]
-                                if apq == 0.0:
-                                    continue
-                                tau = (st[off_work + c * p + c] - st[off_work + a * p + a]) / (
-                                    2.0 * apq
-                                )
-                                t = 1.0 / (abs(tau) + math.sqrt(1.0 + tau * tau))
-                                if tau < 0.0:
-                                    t = -t
-                                cs = 1.0 / math.sqrt(1.0 + t * t)
-                                sn = t * cs
-                                for q in range(p):
-                                    akp = st[off_work + q * p + a]
-                                    akq = st[off_work + q * p + c]
-                                    st[off_work + q * p + a] = cs * akp - sn * akq
-                                    st[off_work + q * p + c] = sn * akp + cs * akq
-                                for q in range(p):
-                                    apk = st[off_work + a * p + q]
-                                    aqk = st[off_work + c * p + q]
-                                    st[off_work + a * p + q] = cs * apk - sn * aqk
-                                    st[off_work + c * p + q] = sn * apk + cs * aqk
-                    lam = st[off_work]
-                    for a in range(1, p):
-                        if st[off_work + a * p + a] < lam:
-                            lam = st[off_work + a * p + a]
-                    st[H_LAMBDA] = lam if lam > 0.0 else 0.0
-    bound = params[P_BOUND]
-    if bound > 0.0:
-        norm2 = 0.0
-        for j in range(p):
-            norm2 += theta_hat[j] * theta_hat[j]
-        norm = math.sqrt(norm2)
-        if norm > bound:
-            scale = bound / norm
-            for j in range(p):
-                theta_hat[j] *= scale
 
 
 def _integer(name: str) -> Any:

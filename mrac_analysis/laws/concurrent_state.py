@@ -21,24 +21,12 @@ from .._typing import Float1D, Float2D
 
 __all__ = ["StackView", "StateLayout", "pack_params"]
 
-H_COUNT, H_SEEN, H_HEAD, H_EVENTS, H_LAMBDA, H_LAST_EVENT = range(6)
-HEADER = 6
-(
-    P_STACK,
-    P_GC,
-    P_MODE,
-    P_NOV,
-    P_D,
-    P_N,
-    P_BOUND,
-    P_OFF_S,
-    P_OFF_V,
-    P_OFF_LAST,
-    P_OFF_STACK,
-    P_OFF_RING,
-    P_OFF_WORK,
-) = range(13)
-P_MODEL = 13
+from .concurrent_kernels import (
+    H_COUNT,
+    H_EVENTS,
+    H_LAMBDA,
+    HEADER,
+)
 
 
 @dataclass(frozen=True)
