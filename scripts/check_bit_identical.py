@@ -148,6 +148,8 @@ def capture(quick: bool) -> dict[str, np.ndarray]:
             for law in names:
                 if getattr(ma.LAWS[law], "direct_only", False) and not direct:
                     continue
+                if getattr(ma.LAWS[law], "known_gain_only", False) and direct:
+                    continue  # concurrent learning refuses the direct form
                 if getattr(ma.LAWS[law], "filters", False) and structure != "rk4":
                     continue  # a law with filters runs with RK4 only
                 law_changes = {"adaptation.law": law}

@@ -94,6 +94,9 @@ class AdaptiveLaw(ABC):
         ``filter_rate(ctx, out)`` writes the derivative of ``ctx.filtered`` (numba-compatible).
     direct_only : bool
         The law is defined for the direct form only (an unknown input gain, adaptive kx, kr).
+    known_gain_only : bool
+        The law is defined for a known input gain only (:meth:`for_plant` refuses the direct
+        form).
     """
 
     name: ClassVar[str]
@@ -108,6 +111,7 @@ class AdaptiveLaw(ABC):
     filters: ClassVar[bool] = False
     filter_rate: ClassVar[Callable[..., None]] = staticmethod(no_filter)
     direct_only: ClassVar[bool] = False
+    known_gain_only: ClassVar[bool] = False
     _order: ClassVar[tuple[Option, ...]] = ()
 
     def __init_subclass__(cls, **kwargs: Any) -> None:

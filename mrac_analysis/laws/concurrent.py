@@ -144,6 +144,7 @@ class ConcurrentLearning(AdaptiveLaw):
     )
     comparison = MappingProxyType({"gamma_c": 1.0})
     compared = False
+    known_gain_only = True
     update = staticmethod(concurrent_update)
     post_step = staticmethod(concurrent_post_step)
 
