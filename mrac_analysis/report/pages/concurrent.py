@@ -60,7 +60,7 @@ def concurrent_page(table: RunTable, *, lesson: bool = False, ran: str = "") -> 
     header = [
         "run (law/command)",
         "final ||thetatilde||",
-        "gradient's /",
+        "smaller by",
         "final ||e||",
         "rms ||e||",
         "peak |u|",
