@@ -657,7 +657,14 @@ def test_empty_optional_tables_are_the_defaults(write, table):
     # The defaults of docs/report.md ("[experiments]"), written out here: every experiment,
     # problem 7's gains, problem 5's zero command, section 8.2's steps, no variants settings.
     config = experiments_config(design)
-    assert config.run == ("nominal", "gain_sweep", "excitation", "sample_period", "variants")
+    assert config.run == (
+        "nominal",
+        "gain_sweep",
+        "excitation",
+        "sample_period",
+        "variants",
+        "concurrent_learning",
+    )
     assert config.gammas == ((2, 2), (8, 8), (30, 30))
     assert dict(config.commands) == {"zero": "0"}
     assert config.pe_window is None

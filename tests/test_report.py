@@ -410,7 +410,14 @@ def test_progress_reports_every_step(short_design: ma.Design, tmp_path: Path) ->
 
 def test_experiments_table_defaults_to_everything() -> None:
     config = parse_experiments(None, n_parameters=2)
-    assert config.run == ("nominal", "gain_sweep", "excitation", "sample_period", "variants")
+    assert config.run == (
+        "nominal",
+        "gain_sweep",
+        "excitation",
+        "sample_period",
+        "variants",
+        "concurrent_learning",
+    )
     assert config.gammas == ((2, 2), (8, 8), (30, 30))
     assert dict(config.commands) == {"zero": "0"}
 
