@@ -94,8 +94,11 @@ def test_the_robust_laws_are_compared_on_the_scenario_itself() -> None:
 def test_a_scenario_without_a_run_list_gets_the_studies_that_fit_it() -> None:
     every = tuple(study.name for study in registered_studies())
     assert experiments_config(ma.load_scenario()).run == every
-    for name in ("pendulum", "chain3"):
-        assert experiments_config(_load(name)).run == every, name
+    assert experiments_config(_load("pendulum")).run == every
+    # chain3 has a known term h(x) = -x1^3, which concurrent learning does not take.
+    chain = _load("chain3")
+    assert experiments_config(chain).run == tuple(n for n in every if n != "concurrent_learning")
+    assert "h(x)" in left_out(chain)["concurrent_learning"]
     disturbed = _load("disturbed")
     assert experiments_config(disturbed).run == tuple(n for n in every if n != "sample_period")
     assert "measurement noise" in left_out(disturbed)["sample_period"]
