@@ -46,6 +46,7 @@ if TYPE_CHECKING:
     import sympy
 
     from ..design import Design
+    from ..matched_plant import MatchedPlant
 
 __all__ = [
     "AdaptiveLaw",
@@ -93,6 +94,9 @@ class AdaptiveLaw(ABC):
         ``filter_rate(ctx, out)`` writes the derivative of ``ctx.filtered`` (numba-compatible).
     direct_only : bool
         The law is defined for the direct form only (an unknown input gain, adaptive kx, kr).
+    known_gain_only : bool
+        The law is defined for a known input gain only (:meth:`for_plant` refuses the direct
+        form).
     """
 
     name: ClassVar[str]
@@ -107,6 +111,7 @@ class AdaptiveLaw(ABC):
     filters: ClassVar[bool] = False
     filter_rate: ClassVar[Callable[..., None]] = staticmethod(no_filter)
     direct_only: ClassVar[bool] = False
+    known_gain_only: ClassVar[bool] = False
     _order: ClassVar[tuple[Option, ...]] = ()
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
@@ -174,6 +179,12 @@ class AdaptiveLaw(ABC):
         """Option sets under which the law performs the gradient law's floating-point operations
         (its modification switched off); empty when there are none."""
         return ()
+
+    def for_plant(self, plant: MatchedPlant) -> AdaptiveLaw:
+        """The law as it runs on ``plant`` (the structure analysis' result): a law that needs
+        the plant's known part (concurrent learning: ``A``, ``b``) returns a copy bound to it,
+        or raises :class:`ScenarioError` for a plant it cannot run on. Default: ``self``."""
+        return self
 
     def pack(self, n_parameters: int) -> Float1D:
         """The law's options as the float vector handed to :attr:`update`: every option in

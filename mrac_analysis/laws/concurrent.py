@@ -1,0 +1,261 @@
+"""Concurrent learning: the gradient law plus a history stack of recorded data (Chowdhary &
+Johnson 2010, 2011), for the known-input-gain (lesson) form.
+
+    thetahat_dot = Gamma (phi(x) e^T P b - gamma_c sum_j phi_j eps_j),
+    eps_j = thetahat^T phi_j - Delta_j,   Delta_j = b^+ (xdot_j - A x_j - b u_j)
+
+(``A``, ``b`` the plant's known part, ``h = 0``): the recorded model error ``Delta_j`` equals
+``theta^T phi_j`` when ``xdot_j`` is exact, so the stack term is ``-gamma_c Gamma S thetatilde``
+with ``S = sum_j phi_j phi_j^T``, and ``lambda_min(S) > 0`` (the rank condition) makes
+``thetatilde`` converge exponentially without persistent excitation.
+
+The stack lives in the law's own state (:mod:`mrac_analysis.laws.concurrent_state` has its
+layout), updated in ``post_step`` once per estimator step from the sample the controller saw
+(measured, noisy ``x``, the applied ``u`` and ``phi(x)``):
+
+* ``xdot = "estimated"`` (default): ``xdot_j`` from measured states only, the slope of the
+  least-squares line through the ``2 d + 1`` samples around ``t_j`` (the derivative of the
+  Savitzky-Golay quadratic smoother, exact for quadratics), so a point enters the stack ``d``
+  estimator steps (``delay``) after it was sampled; noise of standard deviation ``s`` reaches
+  ``xdot`` as ``s sqrt(3 / (d (d + 1) (2 d + 1))) / step``.
+* ``xdot = "exact"``: an oracle for what-if studies: ``Delta_j = theta^T phi(x_j)`` from the
+  true ``theta`` (equal to the plant's derivative put through the formula above).
+
+A sample is a candidate when its regressor differs from the last candidate's by at least
+``novelty`` (relative: ``||phi - phi_last|| >= novelty ||phi||``). While the stack has room the
+candidate is added; when it is full, the candidate replaces the point whose replacement
+maximises ``lambda_min(S)`` (the square of the stack matrix's minimum singular value), and only if
+that exceeds the current ``lambda_min`` (Chowdhary & Johnson 2011's singular-value-maximising
+algorithm), so ``lambda_min(S)`` never decreases. ``bound`` adds the exact projection onto the ball
+``||thetahat|| <= bound`` after every step (projection's ``method = "exact"``).
+
+The numba functions are in :mod:`~mrac_analysis.laws.concurrent_kernels`, the layout of the
+packed options and the state in :mod:`~mrac_analysis.laws.concurrent_state`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .._typing import Float1D
+from ..exceptions import ScenarioError
+from .base import AdaptiveLaw, LawSymbols
+from .concurrent_kernels import concurrent_post_step, concurrent_update
+from .concurrent_state import StateLayout, pack_params
+from .options import CHOICE, NONNEGATIVE, POSITIVE, Option
+
+if TYPE_CHECKING:
+    import sympy
+
+    from ..matched_plant import MatchedPlant
+
+__all__ = ["ConcurrentLearning", "concurrent_post_step", "concurrent_update"]
+
+
+def _integer(name: str) -> Any:
+    def check(values: Mapping[str, Any], law: str) -> None:
+        value = values[name]
+        if value != int(value):
+            raise ScenarioError(
+                f"adaptation.{name}: law '{law}' expects a whole number, got {value!r}"
+            )
+
+    return check
+
+
+class ConcurrentLearning(AdaptiveLaw):
+    """The gradient law plus a history stack (concurrent learning), known input gain only.
+
+    Parameters
+    ----------
+    stack_size : int, optional
+        Number of recorded points (default 20).
+    gamma_c : float, optional
+        Weight of the stack term relative to the instantaneous one (default 1: Chowdhary &
+        Johnson's law, both terms under the same ``Gamma``); 0 gives the gradient law.
+    xdot : {"estimated", "exact"}, optional
+        Derivatives from measured states (default) or the oracle ``theta^T phi(x_j)``.
+    novelty : float, optional
+        Relative change of ``phi`` that makes a sample a candidate (default 0.1).
+    delay : int, optional
+        Half-width ``d`` of the derivative's least-squares window, in estimator steps
+        (default 10: a point enters ``d`` steps after it was sampled).
+    bound : float, optional
+        Radius of an exact projection ball for the estimate (none by default).
+    """
+
+    name = "concurrent-learning"
+    option_specs = (
+        Option(
+            "stack_size",
+            "number of recorded points",
+            POSITIVE,
+            default=20.0,
+            check=_integer("stack_size"),
+        ),
+        Option(
+            "gamma_c",
+            "weight of the stack term (Gamma_c = gamma_c Gamma; 0: the gradient law)",
+            NONNEGATIVE,
+            default=1.0,
+        ),
+        Option(
+            "xdot",
+            "derivative at a recorded point: from measured states, or the oracle "
+            "theta^T phi(x_j) (what-if only)",
+            CHOICE,
+            default="estimated",
+            choices=("estimated", "exact"),
+        ),
+        Option(
+            "novelty",
+            "relative change of phi that makes a sample a candidate",
+            NONNEGATIVE,
+            default=0.1,
+        ),
+        Option(
+            "delay",
+            "half-width d of the derivative's least-squares window (estimator "
+            "steps; the delay before a point enters)",
+            POSITIVE,
+            default=10.0,
+            check=_integer("delay"),
+        ),
+        Option(
+            "bound", "radius of an exact projection ball ||thetahat|| <= bound (optional)", POSITIVE
+        ),
+    )
+    guarantee = (
+        "With exact derivatives and lambda_min(sum_j phi_j phi_j^T) = lambda_S > 0 from t0 on: "
+        "e and thetatilde converge to 0 exponentially, V(t) <= V(t0) exp(-c (t - t0)) with "
+        "c = min(lambda_min(Q)/lambda_max(P), 2 gamma_c lambda_S lambda_min(Gamma)), no "
+        "persistent excitation needed; with derivative errors delta_j, to a ball of radius "
+        "about ||sum_j phi_j delta_j|| / lambda_S."
+    )
+    reference = (
+        "Chowdhary & Johnson, Concurrent learning for convergence in adaptive control without "
+        "persistency of excitation, CDC 2010; Chowdhary & Johnson, A singular value maximizing "
+        "data recording algorithm for concurrent learning, ACC 2011; Chowdhary, Yucelen, "
+        "Mühlegg & Johnson, IJACSP 2013."
+    )
+    comparison = MappingProxyType({"gamma_c": 1.0})
+    compared = False
+    known_gain_only = True
+    update = staticmethod(concurrent_update)
+    post_step = staticmethod(concurrent_post_step)
+
+    stack_size: float
+    gamma_c: float
+    xdot: str
+    novelty: float
+    delay: float
+    bound: float | None
+
+    _model: tuple[Float1D, Float1D, Float1D] | None = None
+
+    @classmethod
+    def examples(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        return (
+            {},
+            {"xdot": "exact", "stack_size": 5, "novelty": 0.0},
+            {"gamma_c": 0.5, "delay": 3, "bound": 4.0},
+        )
+
+    @classmethod
+    def gradient_options(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
+        """``gamma_c = 0``: the stack is kept but weighs nothing (``x - 0.0 == x``)."""
+        return ({"gamma_c": 0.0},)
+
+    def for_plant(self, plant: MatchedPlant) -> ConcurrentLearning:
+        """The law bound to the plant's known part ``A``, ``b^+`` (and, for the oracle, the
+        true ``theta``); refuses the direct form and a known term ``h``."""
+        import copy
+
+        if plant.is_direct:
+            raise ScenarioError(
+                "adaptation.law: law 'concurrent-learning' is for a known input gain (the "
+                "lesson's form); this plant's input gain is unknown (the direct form)"
+            )
+        if not _is_zero(plant.h):
+            raise ScenarioError(
+                f"adaptation.law: law 'concurrent-learning' needs a plant without a known "
+                f"matched term h(x) (this plant's h = {plant.h})"
+            )
+        b = np.asarray(plant.b, dtype=np.float64)
+        b_pinv = b / float(b @ b)
+        theta = np.asarray(plant.theta, dtype=np.float64)
+        bound = copy.copy(self)
+        bound._model = (np.asarray(plant.A, dtype=np.float64).reshape(-1), b_pinv, theta)
+        return bound
+
+    def check_initial(self, theta0: Any) -> None:
+        """With ``bound``: the initial estimate must lie in the ball."""
+        if self.bound is None:
+            return
+        norm = float(np.linalg.norm(np.asarray(theta0, dtype=np.float64)))
+        if norm > self.bound:
+            raise ScenarioError(
+                f"adaptation.initial_estimate: has norm {norm:g}, outside the projection ball "
+                f"of radius adaptation.bound = {self.bound:g}"
+            )
+
+    def layout(self, n_states: int, n_parameters: int) -> StateLayout:
+        """Where each part of the state lives (:class:`StateLayout`)."""
+        return StateLayout(
+            n_states,
+            n_parameters,
+            int(self.stack_size),
+            1 if self.xdot == "exact" else 2 * int(self.delay) + 1,
+        )
+
+    def state_size(self, n_states: int, n_parameters: int) -> int:
+        return self.layout(n_states, n_parameters).total
+
+    def pack(self, n_parameters: int) -> Float1D:
+        """``[stack_size, gamma_c, xdot, novelty, delay, n, bound, offsets...]`` then ``A``
+        (row-major), ``b^+`` and the oracle's ``theta`` (zeros for estimated derivatives);
+        ``n = 0`` (a law not bound to a plant) makes ``post_step`` a no-op."""
+        if self._model is None:
+            n, a, b_pinv, theta = 0, np.zeros(0), np.zeros(0), np.zeros(n_parameters)
+        else:
+            a, b_pinv, theta = self._model
+            n = b_pinv.shape[0]
+        if self.xdot != "exact":
+            theta = np.zeros(n_parameters)
+        if theta.shape[0] != n_parameters:
+            theta = np.zeros(n_parameters)
+        return pack_params(
+            self.layout(n, n_parameters),
+            gamma_c=self.gamma_c,
+            exact=self.xdot == "exact",
+            novelty=self.novelty,
+            delay=int(self.delay),
+            bound=self.bound or 0.0,
+            model=np.concatenate([a, b_pinv, theta]),
+        )
+
+    def rate(self, s: LawSymbols) -> sympy.Matrix:
+        import sympy
+
+        # The stack term sum_j phi_j (thetahat^T phi_j - Delta_j), named, not spelled out.
+        stack = sympy.Matrix(
+            [sympy.Function(f"CL_{i + 1}")(*s.theta_hat) for i in range(len(s.theta_hat))]
+        )
+        return s.gradient() - exact_gamma_c(self.gamma_c) * (s.gamma * stack)
+
+
+def exact_gamma_c(value: float) -> sympy.Expr:
+    from .base import exact
+
+    return exact(value)
+
+
+def _is_zero(expr: Any) -> bool:
+    try:
+        return bool(expr == 0) or bool(getattr(expr, "is_zero", False))
+    except TypeError:
+        return False
