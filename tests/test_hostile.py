@@ -654,10 +654,18 @@ def test_empty_optional_tables_are_the_defaults(write, table):
     design = ma.load_scenario(write(with_key(LESSON_DOC, table, {})))
     assert design.uncertainty.is_ideal
     assert design.actuator.limit is None
-    # The defaults of docs/report.md ("[experiments]"), written out here: every experiment,
-    # problem 7's gains, problem 5's zero command, section 8.2's steps, no variants settings.
+    # The defaults of docs/report.md ("[experiments]"), written out here: every experiment
+    # (the companion too, the scenario keeping the lesson's name), problem 7's gains,
+    # problem 5's zero command, section 8.2's steps, no variants settings.
     config = experiments_config(design)
-    assert config.run == ("nominal", "gain_sweep", "excitation", "sample_period", "variants")
+    assert config.run == (
+        "nominal",
+        "gain_sweep",
+        "excitation",
+        "sample_period",
+        "variants",
+        "companion",  # the lesson's name: its report answers the lesson's problems
+    )
     assert config.gammas == ((2, 2), (8, 8), (30, 30))
     assert dict(config.commands) == {"zero": "0"}
     assert config.pe_window is None

@@ -66,6 +66,8 @@ SECTION_TITLES = (
     "Problem 5: zero command",
     "Sample-period study",
     "Robust adaptive-law variants",
+    "Lesson companion: problems 1-4",
+    "Lesson companion: problems 5-7",
 )
 DIVERGING_GAMMA = 1e9  # RK4 at dt = 1e-3 leaves its stability region within a few steps
 
@@ -410,7 +412,14 @@ def test_progress_reports_every_step(short_design: ma.Design, tmp_path: Path) ->
 
 def test_experiments_table_defaults_to_everything() -> None:
     config = parse_experiments(None, n_parameters=2)
-    assert config.run == ("nominal", "gain_sweep", "excitation", "sample_period", "variants")
+    assert config.run == (
+        "nominal",
+        "gain_sweep",
+        "excitation",
+        "sample_period",
+        "variants",
+        "companion",
+    )
     assert config.gammas == ((2, 2), (8, 8), (30, 30))
     assert dict(config.commands) == {"zero": "0"}
 

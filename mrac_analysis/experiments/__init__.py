@@ -8,6 +8,7 @@ are registered below; a plug-in study is one more :func:`register_study` call.
 
 from __future__ import annotations
 
+from .companion import COMPANION
 from .excitation import EXCITATION, excitation_study
 from .gain_sweep import GAIN_SWEEP, gain_sweep
 from .nominal import NOMINAL
@@ -32,6 +33,6 @@ __all__ = [
 ]
 
 # The built-in studies, in report order (a new built-in study is one more entry here).
-for _study in (NOMINAL, GAIN_SWEEP, EXCITATION, SAMPLE_PERIOD, VARIANTS):
+for _study in (NOMINAL, GAIN_SWEEP, EXCITATION, SAMPLE_PERIOD, VARIANTS, COMPANION):
     register_study(_study)
 del _study
