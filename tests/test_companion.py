@@ -261,3 +261,18 @@ def test_excitation_table_is_the_one_problem_5_reads(lesson: ma.Design) -> None:
     row = next(r for r in table.rows if r["run"] == "zero")
     assert answer.values["final_parameter_error"] == row["final_parameter_error"]
     assert answer.values["pe_threshold"] == table.meta["certificates"]["zero"].threshold
+    # Issue 15's "PE on paper": the excitation page's table shows each row's threshold.
+    from mrac_analysis.report.pages.excitation import zero_command_page
+
+    figure = zero_command_page(table)
+    cells = {
+        (r, c): cell.get_text().get_text()
+        for ax in figure.axes
+        for drawn in ax.tables
+        for (r, c), cell in drawn.get_celld().items()
+    }
+    header = [text for (r, c), text in sorted(cells.items()) if r == 0]
+    column = header.index("threshold")
+    for r, row in enumerate(table.rows, start=1):
+        threshold = table.meta["certificates"][row["run"]].threshold
+        assert cells[(r, column)] == f"{threshold:.4g}"

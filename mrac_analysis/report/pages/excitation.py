@@ -51,6 +51,7 @@ def zero_command_page(
         "final ||e||",
         "final ||thetatilde||",
         "PE alpha",
+        "threshold",
         "T (s)",
         "PE",
         "weakest direction",
@@ -62,18 +63,19 @@ def zero_command_page(
         cells.append(
             [
                 str(row["run"]),
-                _wrap(str(row.get("command", "")), 34),
+                _wrap(str(row.get("command", "")), 28),
                 _g(row.get("final_tracking_error")),
                 _g(row.get("final_parameter_error")),
                 _g(row.get("pe_alpha")),
+                _threshold(certificates.get(str(row["run"]))),
                 _g(row.get("pe_window")),
                 _g(row.get("persistently_exciting")),
                 _g(row.get("weakest_direction"), 3),
                 _g(row.get("weakest_parameter_error")),
-                _wrap(str(row.get("status")), 20),
+                _wrap(str(row.get("status")), 16),
             ]
         )
-    widths = [0.06, 0.21, 0.08, 0.11, 0.08, 0.06, 0.04, 0.12, 0.12, 0.12]
+    widths = [0.06, 0.17, 0.08, 0.12, 0.08, 0.07, 0.05, 0.04, 0.12, 0.12, 0.09]
     bottom = _table(fig, FULL_WIDTH, header, cells, runs=table.rows, font=SMALL, col_widths=widths)
     top = bottom - 0.11
     grid = fig.add_gridspec(
@@ -145,6 +147,11 @@ def zero_command_page(
         text = without_problem_numbers(text)
     fig.text(0.07, 0.205, _wrap(plain_text(text), 150), fontsize=FONT, va="top", linespacing=1.35)
     return fig
+
+
+def _threshold(certificate: ExcitationCertificate | None) -> str:
+    """The PE threshold a row's alpha was compared with (the certificate's; none: no run)."""
+    return _g(None if certificate is None else certificate.threshold)
 
 
 def _windows_text(certificates: Mapping[str, ExcitationCertificate]) -> str:
