@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 from ...companion import ProblemAnswer, lesson_problems
 from ...experiments.table import RunTable
 from ..describe import run_description
-from ..style import FAILED, FONT, SMALL, lines, plain_text, wrap
+from ..style import FAILED, FONT, lines, plain_text, wrap
 from ..style import new_page as _page
 
 if TYPE_CHECKING:
@@ -91,15 +91,6 @@ def companion_page(
     y = 0.895
     for answer in problems:
         y = _block(fig, y, answer)
-    fig.text(
-        0.04,
-        max(y, 0.07),
-        "Each answer is printed from the computation named in it; the questions are the "
-        "lesson's (section 14).",
-        fontsize=SMALL,
-        color="0.4",
-        va="top",
-    )
     return fig
 
 

@@ -217,7 +217,7 @@ def title_page(
         va="top",
         linespacing=1.4,
     )
-    y = 0.40
+    y = 0.44  # room below for the page list (eleven pages in the lesson report)
     if experiments:
         fig.text(x, y, "experiments run", fontsize=FONT, color="0.3", va="top")
         text = _wrap(", ".join(experiments), 42)
@@ -230,7 +230,7 @@ def title_page(
         fig.text(x, y - 0.025, text, fontsize=FONT if not left_out else SMALL, va="top")
         y -= 0.05 + 0.018 * text.count("\n")
     if pages:
-        y = min(y, 0.31)
+        y = min(y, 0.35)
         fig.text(x, y, "pages", fontsize=FONT, color="0.3", va="top")
         fig.text(
             x,
