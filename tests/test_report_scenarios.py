@@ -94,10 +94,13 @@ def test_the_robust_laws_are_compared_on_the_scenario_itself() -> None:
 def test_a_scenario_without_a_run_list_gets_the_studies_that_fit_it() -> None:
     every = tuple(study.name for study in registered_studies())
     assert experiments_config(ma.load_scenario()).run == every
+    # The lesson companion answers the lesson's problems: the lesson's report only.
+    users = tuple(n for n in every if n != "companion")
     for name in ("pendulum", "chain3"):
-        assert experiments_config(_load(name)).run == every, name
+        assert experiments_config(_load(name)).run == users, name
+        assert "lesson" in left_out(_load(name))["companion"]
     disturbed = _load("disturbed")
-    assert experiments_config(disturbed).run == tuple(n for n in every if n != "sample_period")
+    assert experiments_config(disturbed).run == tuple(n for n in users if n != "sample_period")
     assert "measurement noise" in left_out(disturbed)["sample_period"]
     # A run list is the user's choice: kept as given.
     text = (DATA / "disturbed.toml").read_text() + '\n[experiments]\nrun = ["sample_period"]\n'

@@ -30,9 +30,9 @@ from .table import RunTable
 
 __all__ = ["COMPANION", "CompanionStudy", "lesson_companion"]
 
-_NOT_THE_LESSON = (
-    f"it answers the problems of lesson 18.2, whose scenario is {LESSON_SCENARIO!r} (by name)"
-)
+_NOT_THE_LESSON = "it answers the lesson's seven problems, in the lesson's own report only"
+"""Why the companion does not apply to another scenario (the title page's "left out" list: it
+names no other scenario and no problem number, as a report about a user's scenario must not)."""
 
 
 def _runs_zero_command(config: ExperimentsConfig) -> bool:
@@ -57,7 +57,10 @@ def lesson_companion(design: Design) -> list[ProblemAnswer]:
     """The seven answers for ``design`` (the lesson), running problems 5 and 7's studies (the
     excitation study with the zero command, the gain sweep over ``Gamma = 2I, 8I, 30I``)."""
     if not is_lesson(design):
-        raise ScenarioError(f"lesson companion: {_NOT_THE_LESSON}, not {design.name!r}")
+        raise ScenarioError(
+            f"lesson companion: {_NOT_THE_LESSON} (scenario {LESSON_SCENARIO!r}), not for "
+            f"{design.name!r}"
+        )
     tables = {
         "excitation": excitation_study(design, commands={"zero": ZERO_COMMAND}),
         "gain_sweep": gain_sweep(design, [list(g) for g in LESSON_GAINS]),
