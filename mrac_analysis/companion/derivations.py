@@ -92,7 +92,8 @@ def error_model(design: Design) -> ProblemAnswer:
     A_l, b_l = _exact(plant.A), sympy.Matrix([exact_number(float(v)) for v in plant.b])
     Am_l = _exact(design.reference.Am)
     bm_l = sympy.Matrix([exact_number(float(v)) for v in design.reference.bm])
-    matched = sympy.simplify(A_l + b_l * sympy.Matrix([_exact([design.gains.kx])]) - Am_l)
+    kx_l, kr_l = _exact([design.gains.kx]), exact_number(float(design.gains.kr))
+    matched = (A_l + b_l * kx_l - Am_l).is_zero_matrix and (b_l * kr_l - bm_l).is_zero_matrix
     u_l = control_law(design)
     true_theta = sympy.Matrix([exact_number(float(v)) for v in plant.theta])
     xdot_l = A_l * states + b_l * (u_l + _scalar(true_theta.T * regressor))
@@ -126,6 +127,13 @@ def error_model(design: Design) -> ProblemAnswer:
     ]
     lines.append(
         AnswerLine(
+            f"the lesson's numbers: the library's ideal gains kx* = {kx_l.tolist()[0]}, "
+            f"kr* = {kr_l} "
+            + ("satisfy A + b kx*^T = Am and b kr* = bm exactly" if matched else "do NOT match")
+        )
+    )
+    lines.append(
+        AnswerLine(
             "the lesson's numbers: "
             + ",  ".join(f"de{i + 1}/dt = {to_text(v)}" for i, v in enumerate(edot_l)),
             "the lesson's numbers:  "
@@ -134,16 +142,10 @@ def error_model(design: Design) -> ProblemAnswer:
             ),
         )
     )
-    agrees = (
-        closed_ok
-        and identity
-        and instance_ok
-        and not gone
-        and matched == sympy.zeros(*matched.shape)
-    )
+    agrees = closed_ok and identity and instance_ok and not gone and matched
     check = (
-        "edot - (Am e - b thetatilde^T phi) expands to 0 for generic symbols and for the "
-        "lesson's A, b, kx*, kr* and phi: the lesson's error model"
+        "edot - (Am e - b thetatilde^T phi) expands to 0, for generic symbols and with the "
+        "lesson's A, b, kx*, kr*, phi"
         if agrees
         else f"the derived error model differs from the lesson's (left over: {gone})"
     )
@@ -302,8 +304,8 @@ def lyapunov_solution(design: Design, P_exact: Any = None) -> ProblemAnswer:
     as_lesson = solution is not None and solution.shape == lesson.shape and solution == lesson
     agrees = same and positive and as_lesson
     check = (
-        "P solved from the coefficient equations is positive definite, the Lyapunov "
-        "certificate's exact P and the lesson's [29/24 1/8; 1/8 5/24]"
+        "the solved P is positive definite, the Lyapunov certificate's exact P and the "
+        "lesson's [29/24 1/8; 1/8 5/24]"
         if agrees
         else "the solved P differs from "
         + ("the lesson's" if not as_lesson else "the certificate's")
