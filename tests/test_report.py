@@ -66,6 +66,9 @@ SECTION_TITLES = (
     "Problem 5: zero command",
     "Sample-period study",
     "Robust adaptive-law variants",
+    "Lesson companion: problems 1-4",
+    "Lesson companion: problems 5-7",
+    "Parameter convergence without PE",
 )
 DIVERGING_GAMMA = 1e9  # RK4 at dt = 1e-3 leaves its stability region within a few steps
 
@@ -416,6 +419,7 @@ def test_experiments_table_defaults_to_everything() -> None:
         "excitation",
         "sample_period",
         "variants",
+        "companion",
         "concurrent_learning",
     )
     assert config.gammas == ((2, 2), (8, 8), (30, 30))
