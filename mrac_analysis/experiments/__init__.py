@@ -8,8 +8,8 @@ are registered below; a plug-in study is one more :func:`register_study` call.
 
 from __future__ import annotations
 
-from .concurrent import CONCURRENT
 from .companion import COMPANION
+from .concurrent import CONCURRENT
 from .excitation import EXCITATION, excitation_study
 from .gain_sweep import GAIN_SWEEP, gain_sweep
 from .nominal import NOMINAL
