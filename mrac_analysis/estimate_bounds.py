@@ -17,6 +17,7 @@ exactly (at most :data:`MAX_CORNERS`).
 from __future__ import annotations
 
 import itertools
+from typing import Any
 
 import numpy as np
 
@@ -37,6 +38,8 @@ def ideal_estimate(plant: MatchedPlant, reference: ReferenceModel, values: Float
         return np.asarray(values, dtype=np.float64)
     point = dict(zip(plant.plant_parameters, (float(v) for v in values), strict=True))
     A = np.array([[float(entry.subs(point)) for entry in row] for row in plant.symbolic_A])
+    if plant.n_inputs > 1:
+        return _inputs_estimate(plant, reference, point, A)
     assert plant.input_gain is not None
     column = plant.b * point[plant.input_gain]
     gains = ideal_gains(A, column, reference)
@@ -48,12 +51,10 @@ def estimate_bounds(
     plant: MatchedPlant, reference: ReferenceModel
 ) -> tuple[Float1D, Float1D] | None:
     """``(lower, upper)`` of the ideal estimate over the declared parameter box, or None when a
-    parameter is unbounded on a side (or the box has more than :data:`MAX_CORNERS` corners), and
-    with several inputs (a law's options have one channel's length, and the channels' boxes
-    differ: not derived yet)."""
+    parameter is unbounded on a side (or the box has more than :data:`MAX_CORNERS` corners);
+    with several inputs the hull of the inputs' boxes (a law's options have one input's length,
+    shared by every input's block)."""
     bounds = plant.bounds
-    if plant.n_inputs > 1:
-        return None
     if not bounds or not all(np.isfinite(lo) and np.isfinite(hi) for lo, hi in bounds):
         return None
     if not plant.is_direct:
@@ -66,6 +67,8 @@ def estimate_bounds(
     corners = np.array(
         [ideal_estimate(plant, reference, np.array(c)) for c in itertools.product(*bounds)]
     )
+    if plant.n_inputs > 1:
+        corners = corners.reshape(-1, plant.channel_width)  # every input's block alike
     return corners.min(axis=0), corners.max(axis=0)
 
 
@@ -77,5 +80,22 @@ def design_box(
     found = estimate_bounds(plant, reference)
     if found is None:
         return None
-    start = np.asarray(initial, dtype=np.float64)
-    return np.minimum(found[0], start), np.maximum(found[1], start)
+    start = np.asarray(initial, dtype=np.float64).reshape(-1, found[0].shape[0])
+    return np.minimum(found[0], start.min(axis=0)), np.maximum(found[1], start.max(axis=0))
+
+
+def _inputs_estimate(
+    plant: MatchedPlant, reference: ReferenceModel, point: dict[Any, float], A: Any
+) -> Float1D:
+    """Several inputs: every input's ideal block ``[Theta*_j; Kx*[:, j]; Kr*[:, j]]``."""
+    from .structure_inputs import matching_gains
+
+    gains = np.array([1.0 if g is None else point[g] for g in plant.input_gains])
+    Kx, Kr = matching_gains(A, plant.b * gains, reference.Am, reference.bm)
+    k = plant.n_theta
+    theta = np.array([float(expr.subs(point)) for expr in plant.symbolic_theta])
+    blocks = [
+        np.concatenate([theta[j * k : (j + 1) * k], Kx[:, j], Kr[:, j]])
+        for j in range(plant.n_inputs)
+    ]
+    return np.concatenate(blocks).astype(np.float64)

@@ -70,6 +70,7 @@ def as_matched_plant(
         blocks=(("theta", 0, k), ("kx", k, k + n), ("kr", k + n, k + n + m)),
         unknown_A=analysis.unknown_A,
         bounds=tuple(bounds.get(p, (-np.inf, np.inf)) for p in thetas),
+        symbolic_A=analysis.A_symbolic,
         symbolic_theta=tuple(symbolic),
         inputs=us,
         input_gains=analysis.gains,

@@ -80,6 +80,8 @@ class MultiInputPlant:
         The shared regressor of ``Theta`` (``k`` entries).
     Theta : ndarray (k, m)
         Ideal ``Theta*`` from the true parameters; ``Theta_symbolic`` the same as expressions.
+    A_symbolic : tuple of tuple of sympy.Expr
+        ``A`` in the parameters (for the box of the ideal estimate over declared bounds).
     """
 
     states: tuple[sympy.Symbol, ...]
@@ -94,6 +96,7 @@ class MultiInputPlant:
     Phi: tuple[sympy.Expr, ...]
     Theta: Float2D
     Theta_symbolic: tuple[tuple[sympy.Expr, ...], ...]
+    A_symbolic: tuple[tuple[sympy.Expr, ...], ...] = ()
 
     @property
     def n_inputs(self) -> int:
@@ -216,6 +219,7 @@ def analyse_inputs(
     driven = [i for i in range(n) if any(B[i])]
 
     A = np.zeros((n, n))
+    A_symbolic = [[sympy.S.Zero] * n for _ in range(n)]
     unknown_A = np.zeros((n, n), dtype=bool)
     remainder = [sympy.S.Zero] * n
     for i, f in enumerate(expanded):
@@ -247,6 +251,7 @@ def analyse_inputs(
             if linear is not None:
                 value = linear[1] * float(coefficient.subs(values))
                 A[i, linear[0]] += value
+                A_symbolic[i][linear[0]] += exact_number(linear[1]) * coefficient
                 unknown_A[i, linear[0]] |= bool(present)
                 continue
             if i not in driven:
@@ -351,6 +356,7 @@ def analyse_inputs(
         Phi=tuple(Phi),
         Theta=Theta,
         Theta_symbolic=Theta_symbolic,
+        A_symbolic=tuple(tuple(row) for row in A_symbolic),
     )
 
 

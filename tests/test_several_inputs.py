@@ -256,3 +256,67 @@ def test_cli_report_on_two_inputs(tmp_path, capsys):
     assert "not available" not in out + err
     header = (out_dir / "trajectory.csv").read_text().splitlines()[0]
     assert header.endswith("kr_hat2_1,kr_hat2_2")
+
+
+def test_projection_takes_its_box_from_the_declared_bounds_of_every_input(design):
+    """Every parameter bounded: the default box is the hull, over the box's corners and over
+    the inputs, of the ideal blocks [Theta_j; Kx[:, j]; Kr[:, j]], each solved here by numpy."""
+    import itertools
+
+    bounded = design_with(
+        design,
+        {
+            "plant.parameters.Lb": {"value": -8.0, "min": -9.0, "max": -7.0},
+            "plant.parameters.Nb": {"value": 3.0, "min": 2.5, "max": 3.5},
+            "plant.parameters.k1": {"value": 0.4, "min": 0.3, "max": 0.5},
+            "plant.parameters.l1": {"value": 0.7, "min": 0.6, "max": 0.8},
+            "plant.parameters.l2": {"value": 0.5, "min": 0.4, "max": 0.6},
+            "adaptation.law": "projection",
+        },
+    )
+    blocks = []
+    for Lb, Nb, k1, l1, l2 in itertools.product(
+        (-9.0, -7.0), (2.5, 3.5), (0.3, 0.5), (0.6, 0.8), (0.4, 0.6)
+    ):
+        A = np.array([[-0.3, 0.05, -1.0], [Lb, -2.0, 0.5], [Nb, -0.05, -0.4]])
+        BL = B[1:] * [l1, l2]
+        Kx = np.linalg.solve(BL, (AM - A)[1:]).T
+        Kr = np.linalg.solve(BL, BM[1:]).T
+        theta = np.linalg.solve(BL, [k1, 0.0])
+        for j in range(2):
+            blocks.append(np.concatenate([[theta[j]], Kx[:, j], Kr[:, j]]))
+    blocks.append(np.zeros(6))  # the initial estimate, which the box must contain
+    lower, upper = np.min(blocks, axis=0), np.max(blocks, axis=0)
+    # 1e-12: 2x2 solves at each corner, the same arithmetic up to rounding.
+    np.testing.assert_allclose(bounded.law.settings()["lower"], lower, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(bounded.law.settings()["upper"], upper, rtol=1e-12, atol=1e-15)
+    run = simulate(bounded)
+    w = run.estimate.reshape(len(run.t), 2, 6)
+    assert np.all(w >= lower - 1e-9) and np.all(w <= upper + 1e-9)
+
+
+def test_a_dask_sweep_of_two_inputs_equals_the_local_one(design):
+    """Monte Carlo over a parameter and a gain of the two-input design, on a local Dask
+    cluster (threads) and on local threads: the same table, byte for byte."""
+    distributed = pytest.importorskip("distributed")
+    from mrac_analysis.sweep import sweep
+
+    short = design_with(design, {"simulation.t_final": 2.0})
+    plan = {
+        "vary": {"plant.parameters.k1": "uniform(0.2, 0.6)"},
+        "grid": {"adaptation.gamma_r": [[1, 1], [2, 2]]},
+        "runs": 2,
+        "seed": 5,
+    }
+    local = sweep(short, **plan, jobs=2)
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=False,
+        host="127.0.0.1",
+        protocol="tcp://",
+        dashboard_address=None,
+    ) as cluster:
+        remote = sweep(short, **plan, scheduler=cluster.scheduler_address)
+    assert remote.to_csv() == local.to_csv()
+    assert local.to_csv().count(",ok") == 4
