@@ -113,6 +113,7 @@ def _text(prefix: str, text: str, out: dict[str, np.ndarray]) -> None:
 def capture(quick: bool) -> dict[str, np.ndarray]:
     """Run every case in this interpreter (whichever tree is first on ``sys.path``)."""
     import mrac_analysis as ma
+    from mrac_analysis.exceptions import ScenarioError
     from mrac_analysis.scenario import design_with
 
     warnings.simplefilter("ignore")
@@ -158,7 +159,13 @@ def capture(quick: bool) -> dict[str, np.ndarray]:
                 law_changes.update(
                     {f"adaptation.{k}": v for k, v in LAW_OPTIONS.get(law, {}).items()}
                 )
-                design = design_with(base, {**changes, **law_changes})
+                try:
+                    design = design_with(base, {**changes, **law_changes})
+                except ScenarioError as exc:
+                    # A law this plant refuses by design (concurrent learning and a known h):
+                    # nothing to compare on either side.
+                    print(f"skipped {base_name}/{structure}/{law}: {exc}", file=sys.stderr)
+                    continue
                 trajectory = ma.simulate(design)
                 key = f"{base_name}/{structure}/{law}"
                 _arrays(key, trajectory, out)
