@@ -1,27 +1,12 @@
 # ruff: noqa: F821
-"""Closed-loop kernel body, appended to each generated model module (see ``codegen``).
+"""Closed-loop kernel body, appended to each generated model module by ``codegen``.
 
-This file is never imported on its own: :mod:`mrac_analysis.simulation.codegen` writes a module
-that first defines the model functions generated from the symbolic plant (``model_calls``,
-``plant_rhs`` with the disturbances, ``regressor`` returning the known term ``h``, and
-``command``), binds the design's adaptive law as ``law_update`` / ``law_post``, sets
-``N_STATES``, ``N_PARAMS`` and ``N_CALLS``, and then appends this text; numba compiles the
-entry points (``run`` here; ``run_batch``, ``run_many``, ``regressor_samples`` in
-``_kernel_entries.py``, appended after this text) with ``cache=True``. The closed loop
-(:func:`run`) is written exactly once, for every scenario and for single runs as well as Monte
-Carlo batches, and holds the lesson's equations:
-
-* control (section 3): ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)``
-* plant: the declared equations, plus the scenario's unknown disturbances
-* reference model: ``xm_dot = Am xm + bm r`` (plus the hedge ``b (u - u_cmd)`` when hedging)
-* estimator (section 5): ``thetahat_dot = law(ctx)`` over the context
-  ``(t, x, r, u, e, e^T P b, phi, thetahat, law state, Gamma, options, step)``; RK4 of the
-  augmented state (section 8) or a forward-Euler estimator at a sample period (section 8.1);
-  the law's ``post_step(ctx)`` after each estimator step (its projection and the discrete
-  update of the law's own state, see ``laws._kernels``).
-
-Why it is shaped this way: "The closed loop's shape" in docs/architecture.md. The controller
-and the pieces of several inputs are in ``_kernel_control.py``, appended before this text.
+Never imported on its own: the generated module first defines the model functions printed from
+the symbolic plant, binds the law as ``law_update`` / ``law_post``, appends
+``_kernel_control.py``, then this text (:func:`run`, the closed loop written once for single runs
+and batches: control, plant, reference model, estimator by RK4 or sampled at ``Ts``, the law's
+``post_step``), then ``_kernel_entries.py``. Why it is shaped this way: "The closed loop's shape"
+in docs/architecture.md.
 """
 
 # The codes METHOD_* / SAT_*, the record columns AUX_* / N_AUX and the metric indices
