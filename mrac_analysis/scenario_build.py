@@ -199,7 +199,7 @@ def _build(document: Mapping[str, Any]) -> Design:
             **law_class.bound_defaults(law_keys, lambda: design_box(plant, reference, theta0)),
             **law_keys,
         }
-    law = law_from_options(law_name, law_keys).for_plant(plant)
+    law = law_from_options(law_name, law_keys).for_plant(plant, reference)
     Q, note = as_positive_definite(
         adapt_t.get("Q", np.eye(n).tolist()), key="adaptation.Q", size=n, allow_diagonal=False
     )

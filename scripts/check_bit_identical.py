@@ -150,8 +150,6 @@ def capture(quick: bool) -> dict[str, np.ndarray]:
             for law in names:
                 if getattr(ma.LAWS[law], "direct_only", False) and not direct:
                     continue
-                if getattr(ma.LAWS[law], "known_gain_only", False) and direct:
-                    continue  # concurrent learning refuses the direct form
                 several = getattr(base.structure, "n_inputs", 1) > 1
                 if getattr(ma.LAWS[law], "filters", False) and (structure != "rk4" or several):
                     continue  # a law with filters runs with RK4 and one input only

@@ -236,9 +236,106 @@ def test_oracle_certificate_bound(zero_cl) -> None:
     assert cert.measured_rate >= cert.guaranteed_rate > 0
 
 
-def test_refuses_the_direct_form_by_name() -> None:
-    with pytest.raises(ScenarioError, match=r"concurrent-learning.*known input gain"):
-        design_with(ma.load_scenario("wing-rock-direct"), LAW)
+# The direct form (wing rock, Lambda = 3 unknown): the stack's unknowns are [w*; 1/Lambda].
+WING = {**LAW, "adaptation.gamma_c": 0.3}
+
+
+@pytest.fixture(scope="module")
+def wing() -> ma.Design:
+    return ma.load_scenario("wing-rock-direct")
+
+
+def test_direct_form_oracle_stack_rows_satisfy_the_matching_identity(wing: ma.Design) -> None:
+    """Every recorded point of the oracle's stack satisfies psi_j^T [w*; 1/Lambda] = Delta_j,
+    i.e. u_j + w*^T omega_j = y_j / Lambda with y_j = b^+ (xdot_j - Am x_j - bm r_j), the
+    matching conditions A + b Lambda kx*^T = Am, b Lambda kr* = bm at the plant's true values
+    (rounding only: 1e-12 of the row's scale)."""
+    design = design_with(wing, {**WING, "adaptation.xdot": "exact"})
+    hist = stack_history(design, ma.simulate(design))
+    truth = np.append(design.plant.theta, 1.0 / 3.0)
+    rows = hist.stack.phi
+    assert rows.shape[1] == design.plant.n_parameters + 1
+    residual = rows @ truth - hist.stack.delta
+    scale = np.abs(rows) @ np.abs(truth) + np.abs(hist.stack.delta)
+    assert np.all(np.abs(residual) <= 1e-12 * scale)
+
+
+def test_direct_form_estimated_rows_against_the_plants_derivative(wing: ma.Design) -> None:
+    """With estimated derivatives y_j comes from the least-squares slope of recorded states: it
+    differs from the exact y_j = b^+ (f(x_j, u_j) - Am x_j - bm r_j), computed here from the
+    declared equations, by the smoother's error only (here under 2 % of max |y|; the state is
+    smooth between samples, but u jumps at the first sample and the plant is cubic)."""
+    design = design_with(wing, WING)
+    run = ma.simulate(design)
+    stack = stack_history(design, run).stack
+    k = np.searchsorted(run.t, stack.t - 1e-9)
+    phi, p = run.x[k, 0], run.x[k, 1]
+    L, th = 3.0, (0.2314, 0.6918, -0.6245, 0.0095, 0.0214)
+    u = -stack.delta
+    pdot = L * (u + th[0] * phi + th[1] * p + th[2] * np.abs(phi) * p + th[3] * np.abs(p) * p
+                + th[4] * phi**3)  # fmt: skip
+    r = run.r[k]
+    y_exact = pdot - (-4.0 * phi - 2.0 * p) - 4.0 * r  # b = [0, 1]: b^+ picks the second row
+    y_stack = -stack.phi[:, -1]
+    assert np.max(np.abs(y_stack - y_exact)) <= 0.02 * np.max(np.abs(y_exact))
+
+
+def test_direct_form_converges_without_losing_tracking(wing: ma.Design) -> None:
+    """Wing rock with estimated derivatives: the whole estimate [Theta; kx; kr] ends >= 100x
+    closer to w* than the gradient law's (measured 182x), the final tracking error is no worse
+    than the gradient law's (measured 0.005x), and mu ends within 1 % of 1/Lambda = 1/3."""
+    gradient = ma.simulate(wing).metrics()
+    design = design_with(wing, WING)
+    run = ma.simulate(design)
+    cl = run.metrics()
+    assert cl.final_parameter_error * 100.0 <= gradient.final_parameter_error
+    assert cl.final_tracking_error <= gradient.final_tracking_error
+    hist = stack_history(design, run)
+    assert hist.mu is not None and hist.mu[-1] == pytest.approx(1.0 / 3.0, rel=0.01)
+
+
+def test_direct_form_certificate(wing: ma.Design) -> None:
+    """The rank condition on [omega; -y] holds, cvxpy agrees, and ||wtilde|| stays under the
+    envelope built from V + |Lambda| mutilde^2 / gamma_mu (module docstring of rank_condition)."""
+    design = design_with(wing, {**WING, "adaptation.xdot": "exact"})
+    cert = rank_condition_certificate(design, ma.simulate(design))
+    assert cert.verified and cert.rank_condition and cert.bound_holds
+    assert cert.lambda_min_cvxpy == pytest.approx(cert.lambda_min, rel=1e-5)
+    assert cert.measured_rate >= cert.guaranteed_rate > 0
+
+
+def test_direct_form_mu_rate_is_the_gradient_of_the_stack_error() -> None:
+    """post_step's mu step is forward Euler of mu_dot = gamma_c gamma_mu sum_j y_j eps_j with
+    eps_j = u_j + w^T omega_j - mu y_j, computed here from the stack's rows in numpy."""
+    from mrac_analysis.laws.concurrent import ConcurrentLearning
+    from mrac_analysis.laws.concurrent_kernels import H_MU, P_DIRECT, P_MODEL, P_N
+
+    rng = np.random.default_rng(4)
+    n, p = 2, 3
+    law = ConcurrentLearning(stack_size=4, gamma_c=0.5, gamma_mu=2.0)
+    law._direct = (1.0, 2.0, p - 1)  # b^+ bm, Lambda, index of -r
+    law._model = (np.zeros(n * n), np.array([0.0, 1.0]), np.zeros(p))
+    layout = law.layout(n, p)
+    params = law.pack(p)
+    assert params[P_DIRECT] == 1.0 and params[P_N] == n and params.shape[0] == P_MODEL + 9 + 4
+    state = law.initial_state(n, p)
+    omega, y, u = rng.normal(size=(4, p)), rng.normal(size=4), rng.normal(size=4)
+    psi = np.hstack([omega, -y[:, None]])
+    state[H_COUNT] = 4
+    state[layout.s : layout.v] = (psi.T @ psi).reshape(-1)
+    state[layout.v : layout.last] = psi.T @ (-u)
+    state[H_MU] = 0.2
+    w = rng.normal(size=p)
+    eps = u + omega @ w - 0.2 * y
+    expected = 0.2 + 0.01 * 0.5 * 2.0 * float(y @ eps)
+    ctx = law_context(w, np.zeros(p), np.zeros(n), 0.0, np.eye(p), params, state=state, step=0.01)
+    law.post_step(ctx)
+    assert state[H_MU] == pytest.approx(expected, rel=1e-12)
+
+
+def test_refuses_several_inputs_by_name() -> None:
+    with pytest.raises(ScenarioError, match=r"concurrent-learning"):
+        design_with(ma.load_scenario("aircraft-lateral-direct"), LAW)
 
 
 def test_projection_option_keeps_the_ball(lesson: ma.Design) -> None:

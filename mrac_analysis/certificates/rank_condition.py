@@ -17,6 +17,11 @@ theta^T phi_j`` the stack term carries ``d = sum_j phi_j delta_j``; outside
 so the estimate reaches the ball ``sqrt(cond(Gamma)) 2 ||d|| / lambda_S`` at that rate (``d`` is
 read from the stack against the true ``theta``: an a-posteriori check a simulation can make).
 
+In the direct form (:mod:`mrac_analysis.laws.concurrent`) the stack vectors are
+``psi_j = [omega_j; -y_j]`` and the unknowns ``[w*; 1/Lambda]`` under
+``blockdiag(Gamma, gamma_mu)``; ``V`` gains ``|Lambda| mutilde^2 / gamma_mu`` (``mu`` from the
+replay) and the envelope is ``sqrt(lambda_max(Gamma_a) V(t0) / |Lambda|) exp(-c (t - t0) / 2)``.
+
 The certificate replays the stack (:mod:`~mrac_analysis.certificates.stack_history`), re-checks
 the law's own ``lambda_min`` (Jacobi rotations in the kernel) with numpy's ``eigvalsh`` and cvxpy
 (``max a`` with ``S - a I >= 0``, Clarabel by default, like the PE certificate), finds the time
@@ -161,9 +166,9 @@ def rank_condition_certificate(
     hist = stack_history(design, run) if history is None else history
     law: Any = design.law
     notes: list[str] = []
-    p = design.plant.n_parameters
     S = hist.stack.S
-    eig = np.linalg.eigvalsh(0.5 * (S + S.T)) if hist.events else np.zeros(p)
+    q = S.shape[0]
+    eig = np.linalg.eigvalsh(0.5 * (S + S.T)) if hist.events else np.zeros(q)
     lam, lam_max = float(eig[0]), float(eig[-1])
     scale = max(lam_max, 1e-300)
     agrees = abs(hist.stack.lambda_min - max(lam, 0.0)) <= AGREEMENT * scale
@@ -186,6 +191,15 @@ def rank_condition_certificate(
             agrees = False
             notes.append(f"cvxpy lambda_min {lam_cvx:.9g} disagrees with numpy's {lam:.9g}")
     gamma, P, Q = np.asarray(run.gamma), np.asarray(run.P), np.asarray(run.Q)
+    truth = np.asarray(design.plant.theta, dtype=np.float64)
+    weight = 1.0
+    if hist.mu is not None:
+        # Direct form: the stack's unknowns are [w*; 1/Lambda] under blockdiag(Gamma, gamma_mu),
+        # and V = e^T P e + |Lambda| (wtilde^T Gamma^-1 wtilde + mutilde^2 / gamma_mu).
+        lam_true = float(np.asarray(design.plant.Lambda))
+        truth = np.append(truth, 1.0 / lam_true)
+        gamma = np.block([[gamma, np.zeros((q - 1, 1))], [np.zeros((1, q - 1)), law.gamma_mu]])
+        weight = abs(lam_true)
     g_min, g_max = (float(v) for v in np.linalg.eigvalsh(gamma)[[0, -1]])
     c_e = float(np.linalg.eigvalsh(Q)[0] / np.linalg.eigvalsh(P)[-1])
     rate_from: float | None = None
@@ -198,7 +212,7 @@ def rank_condition_certificate(
         rate_from = float(event_t[np.flatnonzero(event_lam >= lam_s)[0]])
         share = 2.0 * law.gamma_c * lam_s * g_min
         after = event_t >= rate_from - 1e-12
-        d = hist.v_events[after] - hist.S_events[after] @ design.plant.theta
+        d = hist.v_events[after] - hist.S_events[after] @ truth
         d_max = 0.0 if hist.oracle else float(np.max(np.linalg.norm(d, axis=1)))
         if d_max > 0.0:
             share *= 0.5
@@ -208,7 +222,11 @@ def rank_condition_certificate(
         t = run.t
         k0 = int(np.searchsorted(t, rate_from))
         error = run.parameter_error_norm
-        envelope = math.sqrt(g_max * float(run.V[k0])) * np.exp(-guaranteed * (t[k0:] - t[k0]))
+        v0 = float(run.V[k0])
+        if hist.mu is not None:
+            mu0 = float(np.interp(t[k0], hist.t, hist.mu))
+            v0 += weight * (mu0 - truth[-1]) ** 2 / law.gamma_mu
+        envelope = math.sqrt(g_max * v0 / weight) * np.exp(-guaranteed * (t[k0:] - t[k0]))
         limit = np.maximum(envelope, ball) * (1.0 + 1e-9) + 1e-12
         bound_holds = bool(np.all(error[k0:] <= limit))
         if not bound_holds:

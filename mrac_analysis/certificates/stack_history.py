@@ -46,8 +46,9 @@ class StackEvent:
 @dataclass(frozen=True)
 class StackHistory:
     """The stack over a run: at every estimator step ``t``, the number of points ``count`` and
-    ``lambda_min`` of ``S = sum phi_j phi_j^T``; the ``events``, the final ``stack`` and the
-    ``S`` and ``v = sum phi_j Delta_j`` after each event (``S_events``, ``v_events``)."""
+    ``lambda_min`` of ``S = sum psi_j psi_j^T``; the ``events``, the final ``stack`` and the
+    ``S`` and ``v = sum psi_j Delta_j`` after each event (``S_events``, ``v_events``); in the
+    direct form ``mu`` (the estimate of ``1/Lambda``) at every step, else None."""
 
     t: Float1D
     count: Float1D
@@ -57,6 +58,7 @@ class StackHistory:
     S_events: Float2D
     v_events: Float2D
     oracle: bool
+    mu: Float1D | None = None
 
     def S_at(self, time: float) -> Float2D:
         """``S`` as it was at ``time`` (zeros before the first event)."""
@@ -74,7 +76,7 @@ def stack_history(design: Design, run: Trajectory | None = None) -> StackHistory
     """
     from ..laws._kernels import LawContext
     from ..laws.concurrent import ConcurrentLearning
-    from ..laws.concurrent_kernels import H_COUNT, H_EVENTS, H_LAMBDA
+    from ..laws.concurrent_kernels import H_COUNT, H_EVENTS, H_LAMBDA, H_MU
     from ..scenario_build import design_with
     from ..simulation import simulate
     from ..simulation.inputs import kernel_inputs
@@ -107,16 +109,17 @@ def stack_history(design: Design, run: Trajectory | None = None) -> StackHistory
     limit = np.inf if design.actuator.limit is None else float(design.actuator.limit)
     step = settings.dt * ratio
     steps = range(0, run.t.shape[0], ratio) if sampled else range(run.t.shape[0] - 1)
-    times, counts, lams = [], [], []
+    times, counts, lams, mus = [], [], [], []
     events: list[StackEvent] = []
     s_events: list[Float2D] = []
     v_events: list[Float1D] = []
     theta_prev = design.initial_estimate
     errors = run.e
+    estimates = run.estimates
     lo, hi = layout.stack, layout.ring
     no_filter = np.zeros(0)
     for k in steps:
-        theta_k = run.theta_hat[k]
+        theta_k = estimates[k]
         if sampled:
             u_cmd = run.u_command[k] + float((theta_k - theta_prev) @ phi[k])
             u = min(max(u_cmd, -limit), limit)
@@ -135,9 +138,9 @@ def stack_history(design: Design, run: Trajectory | None = None) -> StackHistory
         post_step(ctx)
         if state[H_EVENTS] != before:
             new = layout.view(state)
-            old = rows.reshape(layout.size, p + 2)[: int(before_count)]
+            old = rows.reshape(layout.size, layout.q + 2)[: int(before_count)]
             slot = _changed_slot(old, new)
-            replaced = float(old[slot, p + 1]) if slot < old.shape[0] else float("nan")
+            replaced = float(old[slot, layout.q + 1]) if slot < old.shape[0] else float("nan")
             events.append(
                 StackEvent(
                     t=float(run.t[k]),
@@ -154,15 +157,17 @@ def stack_history(design: Design, run: Trajectory | None = None) -> StackHistory
         times.append(float(run.t[k]))
         counts.append(float(state[H_COUNT]))
         lams.append(float(state[H_LAMBDA]))
+        mus.append(float(state[H_MU]))
     return StackHistory(
         t=np.array(times),
         count=np.array(counts),
         lambda_min=np.array(lams),
         events=tuple(events),
         stack=layout.view(state),
-        S_events=np.array(s_events).reshape(len(s_events), p, p),
-        v_events=np.array(v_events).reshape(len(v_events), p),
+        S_events=np.array(s_events).reshape(len(s_events), layout.q, layout.q),
+        v_events=np.array(v_events).reshape(len(v_events), layout.q),
         oracle=law.xdot == "exact",
+        mu=np.array(mus) if layout.extra else None,
     )
 
 

@@ -97,8 +97,8 @@ class ConcurrentStudy(Study):
     pages = (Page(name, title, "mrac_analysis.report.pages.concurrent:draw"),)
 
     def applies(self, design: Design, config: ExperimentsConfig) -> str | None:
-        if design.plant.is_direct:
-            return "concurrent learning is built for a known input gain (not the direct form)"
+        if design.plant.n_inputs > 1:
+            return "concurrent learning runs with one input (its stack is one channel's)"
         if design.plant.h != 0:
             return "concurrent learning needs a plant without a known matched term h(x)"
         return None

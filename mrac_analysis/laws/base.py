@@ -47,6 +47,7 @@ if TYPE_CHECKING:
 
     from ..design import Design
     from ..matched_plant import MatchedPlant
+    from ..reference import ReferenceModel
 
 __all__ = [
     "AdaptiveLaw",
@@ -94,9 +95,6 @@ class AdaptiveLaw(ABC):
         ``filter_rate(ctx, out)`` writes the derivative of ``ctx.filtered`` (numba-compatible).
     direct_only : bool
         The law is defined for the direct form only (an unknown input gain, adaptive kx, kr).
-    known_gain_only : bool
-        The law is defined for a known input gain only (:meth:`for_plant` refuses the direct
-        form).
     """
 
     name: ClassVar[str]
@@ -111,7 +109,6 @@ class AdaptiveLaw(ABC):
     filters: ClassVar[bool] = False
     filter_rate: ClassVar[Callable[..., None]] = staticmethod(no_filter)
     direct_only: ClassVar[bool] = False
-    known_gain_only: ClassVar[bool] = False
     _order: ClassVar[tuple[Option, ...]] = ()
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
@@ -180,10 +177,13 @@ class AdaptiveLaw(ABC):
         (its modification switched off); empty when there are none."""
         return ()
 
-    def for_plant(self, plant: MatchedPlant) -> AdaptiveLaw:
-        """The law as it runs on ``plant`` (the structure analysis' result): a law that needs
-        the plant's known part (concurrent learning: ``A``, ``b``) returns a copy bound to it,
-        or raises :class:`ScenarioError` for a plant it cannot run on. Default: ``self``."""
+    def for_plant(
+        self, plant: MatchedPlant, reference: ReferenceModel | None = None
+    ) -> AdaptiveLaw:
+        """The law as it runs on ``plant`` (the structure analysis' result) with the reference
+        model ``reference``: a law that needs the plant's known part (concurrent learning:
+        ``A``, ``b``, or ``Am``, ``bm`` in the direct form) returns a copy bound to it, or
+        raises :class:`ScenarioError` for a plant it cannot run on. Default: ``self``."""
         return self
 
     def pack(self, n_parameters: int) -> Float1D:

@@ -1,13 +1,36 @@
 """Concurrent learning: the gradient law plus a history stack of recorded data (Chowdhary &
-Johnson 2010, 2011), for the known-input-gain (lesson) form.
+Johnson 2010, 2011), for a known input gain (the lesson's form) and for the direct form.
+
+Known input gain (``A``, ``b`` the plant's known part, ``h = 0``):
 
     thetahat_dot = Gamma (phi(x) e^T P b - gamma_c sum_j phi_j eps_j),
-    eps_j = thetahat^T phi_j - Delta_j,   Delta_j = b^+ (xdot_j - A x_j - b u_j)
+    eps_j = thetahat^T phi_j - Delta_j,   Delta_j = b^+ (xdot_j - A x_j - b u_j):
 
-(``A``, ``b`` the plant's known part, ``h = 0``): the recorded model error ``Delta_j`` equals
-``theta^T phi_j`` when ``xdot_j`` is exact, so the stack term is ``-gamma_c Gamma S thetatilde``
-with ``S = sum_j phi_j phi_j^T``, and ``lambda_min(S) > 0`` (the rank condition) makes
-``thetatilde`` converge exponentially without persistent excitation.
+the recorded model error ``Delta_j`` equals ``theta^T phi_j`` when ``xdot_j`` is exact, so the
+stack term is ``-gamma_c Gamma S thetatilde`` with ``S = sum_j phi_j phi_j^T``, and
+``lambda_min(S) > 0`` (the rank condition) makes ``thetatilde`` converge exponentially without
+persistent excitation.
+
+Direct form (one input, ``Lambda`` unknown with known sign, estimate ``w = [Theta; kx; kr]`` on
+``omega = [Phi; -x; -r]``, ``u = -w^T omega``): ``A`` and ``Lambda`` are unknown, so no model
+error of ``w`` alone can be formed from data. The matching conditions ``A + b Lambda kx*^T = Am``,
+``b Lambda kr* = bm`` give, at every recorded point,
+
+    y_j = b^+ (xdot_j - Am x_j - bm r_j) = Lambda (u_j + w*^T omega_j),
+
+linear in ``(w*, mu = 1/Lambda)``: ``u_j + w*^T omega_j - mu y_j = 0``. The law estimates ``mu``
+too (in its own state, from 0), with the error ``eps_j = u_j + w^T omega_j - mu y_j`` on the
+stack vector ``psi_j = [omega_j; -y_j]``:
+
+    w_dot = Gamma (omega sigma - gamma_c sum_j omega_j eps_j),
+    mu_dot = gamma_c gamma_mu sum_j y_j eps_j,
+
+so ``V = e^T P e + |Lambda| (wtilde^T Gamma^-1 wtilde + mutilde^2 / gamma_mu)`` has
+``V_dot = -e^T Q e - 2 |Lambda| gamma_c sum_j eps_j^2`` and the rank condition is on
+``S = sum_j psi_j psi_j^T`` (``p + 1`` square). ``mu`` is advanced by forward Euler at every
+estimator step (the stack is constant between events). A stack is rich in the ``mu`` direction
+only when ``w`` changed between its points (``y_j = Lambda wtilde(t_j)^T omega_j``), which it
+does while it learns.
 
 The stack lives in the law's own state (:mod:`mrac_analysis.laws.concurrent_state` has its
 layout), updated in ``post_step`` once per estimator step from the sample the controller saw
@@ -19,7 +42,8 @@ layout), updated in ``post_step`` once per estimator step from the sample the co
   estimator steps (``delay``) after it was sampled; noise of standard deviation ``s`` reaches
   ``xdot`` as ``s sqrt(3 / (d (d + 1) (2 d + 1))) / step``.
 * ``xdot = "exact"``: an oracle for what-if studies: ``Delta_j = theta^T phi(x_j)`` from the
-  true ``theta`` (equal to the plant's derivative put through the formula above).
+  true ``theta`` (direct form: ``y_j = Lambda (u_j + w*^T omega_j)`` from the true ``Lambda``
+  and ``w*``), equal to the plant's derivative put through the formula above.
 
 A sample is a candidate when its regressor differs from the last candidate's by at least
 ``novelty`` (relative: ``||phi - phi_last|| >= novelty ||phi||``). While the stack has room the
@@ -52,6 +76,7 @@ if TYPE_CHECKING:
     import sympy
 
     from ..matched_plant import MatchedPlant
+    from ..reference import ReferenceModel
 
 __all__ = ["ConcurrentLearning", "concurrent_post_step", "concurrent_update"]
 
@@ -68,7 +93,8 @@ def _integer(name: str) -> Any:
 
 
 class ConcurrentLearning(AdaptiveLaw):
-    """The gradient law plus a history stack (concurrent learning), known input gain only.
+    """The gradient law plus a history stack (concurrent learning), for a known input gain or
+    the direct form with one input (module docstring).
 
     Parameters
     ----------
@@ -86,6 +112,8 @@ class ConcurrentLearning(AdaptiveLaw):
         (default 10: a point enters ``d`` steps after it was sampled).
     bound : float, optional
         Radius of an exact projection ball for the estimate (none by default).
+    gamma_mu : float, optional
+        Direct form: adaptation gain of ``mu``, the estimate of ``1/Lambda`` (default 1).
     """
 
     name = "concurrent-learning"
@@ -128,6 +156,12 @@ class ConcurrentLearning(AdaptiveLaw):
         Option(
             "bound", "radius of an exact projection ball ||thetahat|| <= bound (optional)", POSITIVE
         ),
+        Option(
+            "gamma_mu",
+            "direct form: adaptation gain of mu, the estimate of 1/Lambda",
+            POSITIVE,
+            default=1.0,
+        ),
     )
     guarantee = (
         "With exact derivatives and lambda_min(sum_j phi_j phi_j^T) = lambda_S > 0 from t0 on: "
@@ -144,7 +178,6 @@ class ConcurrentLearning(AdaptiveLaw):
     )
     comparison = MappingProxyType({"gamma_c": 1.0})
     compared = False
-    known_gain_only = True
     update = staticmethod(concurrent_update)
     post_step = staticmethod(concurrent_post_step)
 
@@ -154,8 +187,10 @@ class ConcurrentLearning(AdaptiveLaw):
     novelty: float
     delay: float
     bound: float | None
+    gamma_mu: float
 
     _model: tuple[Float1D, Float1D, Float1D] | None = None
+    _direct: tuple[float, float, int] | None = None
 
     @classmethod
     def examples(cls, n_parameters: int) -> tuple[dict[str, Any], ...]:
@@ -170,25 +205,36 @@ class ConcurrentLearning(AdaptiveLaw):
         """``gamma_c = 0``: the stack is kept but weighs nothing (``x - 0.0 == x``)."""
         return ({"gamma_c": 0.0},)
 
-    def for_plant(self, plant: MatchedPlant) -> ConcurrentLearning:
-        """The law bound to the plant's known part ``A``, ``b^+`` (and, for the oracle, the
-        true ``theta``); refuses the direct form and a known term ``h``."""
+    def for_plant(
+        self, plant: MatchedPlant, reference: ReferenceModel | None = None
+    ) -> ConcurrentLearning:
+        """The law bound to the plant's known part: ``A``, ``b^+`` and, for the oracle, the
+        true ``theta`` (known gain); ``Am``, ``b^+``, ``b^+ bm`` and, for the oracle, ``w*`` and
+        ``Lambda`` (direct form, which needs ``reference``). Refuses a known term ``h``."""
         import copy
 
-        if plant.is_direct:
-            raise ScenarioError(
-                "adaptation.law: law 'concurrent-learning' is for a known input gain (the "
-                "lesson's form); this plant's input gain is unknown (the direct form)"
-            )
         if not _is_zero(plant.h):
             raise ScenarioError(
                 f"adaptation.law: law 'concurrent-learning' needs a plant without a known "
                 f"matched term h(x) (this plant's h = {plant.h})"
             )
+        bound = copy.copy(self)
+        theta = np.asarray(plant.theta, dtype=np.float64)
+        if plant.is_direct:
+            if plant.n_inputs > 1 or reference is None:
+                # Several inputs are refused by name before this by the kernel's support check;
+                # without the reference model the law stays unbound (the gradient law).
+                return bound
+            b = np.asarray(plant.b, dtype=np.float64).reshape(-1)
+            b_pinv = b / float(b @ b)
+            bm = np.asarray(reference.bm, dtype=np.float64).reshape(-1)
+            am = np.asarray(reference.Am, dtype=np.float64)
+            r_index = plant.block("kr")[1]
+            bound._model = (am.reshape(-1), b_pinv, theta)
+            bound._direct = (float(b_pinv @ bm), float(np.asarray(plant.Lambda)), r_index)
+            return bound
         b = np.asarray(plant.b, dtype=np.float64)
         b_pinv = b / float(b @ b)
-        theta = np.asarray(plant.theta, dtype=np.float64)
-        bound = copy.copy(self)
         bound._model = (np.asarray(plant.A, dtype=np.float64).reshape(-1), b_pinv, theta)
         return bound
 
@@ -210,14 +256,17 @@ class ConcurrentLearning(AdaptiveLaw):
             n_parameters,
             int(self.stack_size),
             1 if self.xdot == "exact" else 2 * int(self.delay) + 1,
+            1 if self._direct is not None else 0,
         )
 
     def state_size(self, n_states: int, n_parameters: int) -> int:
         return self.layout(n_states, n_parameters).total
 
     def pack(self, n_parameters: int) -> Float1D:
-        """``[stack_size, gamma_c, xdot, novelty, delay, n, bound, offsets...]`` then ``A``
-        (row-major), ``b^+`` and the oracle's ``theta`` (zeros for estimated derivatives);
+        """``[stack_size, gamma_c, xdot, novelty, delay, n, bound, offsets..., direct]`` then
+        ``A`` (``Am`` in the direct form; row-major), ``b^+`` and the oracle's ``theta`` (zeros
+        for estimated derivatives), and in the direct form ``b^+ bm``, the oracle's ``Lambda``
+        (0 for estimated derivatives), ``gamma_mu`` and the index of ``-r`` in the regressor;
         ``n = 0`` (a law not bound to a plant) makes ``post_step`` a no-op."""
         if self._model is None:
             n, a, b_pinv, theta = 0, np.zeros(0), np.zeros(0), np.zeros(n_parameters)
@@ -228,6 +277,11 @@ class ConcurrentLearning(AdaptiveLaw):
             theta = np.zeros(n_parameters)
         if theta.shape[0] != n_parameters:
             theta = np.zeros(n_parameters)
+        tail = np.zeros(0)
+        if self._direct is not None:
+            bp_bm, lam, r_index = self._direct
+            oracle_lam = lam if self.xdot == "exact" else 0.0
+            tail = np.array([bp_bm, oracle_lam, float(self.gamma_mu), float(r_index)])
         return pack_params(
             self.layout(n, n_parameters),
             gamma_c=self.gamma_c,
@@ -235,7 +289,8 @@ class ConcurrentLearning(AdaptiveLaw):
             novelty=self.novelty,
             delay=int(self.delay),
             bound=self.bound or 0.0,
-            model=np.concatenate([a, b_pinv, theta]),
+            model=np.concatenate([a, b_pinv, theta, tail]),
+            direct=self._direct is not None,
         )
 
     def rate(self, s: LawSymbols) -> sympy.Matrix:
