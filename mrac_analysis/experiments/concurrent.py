@@ -2,7 +2,8 @@
 learning, with the design's own command and the zero command (problem 5).
 
 Four runs on the design with its law replaced (its other settings kept): ``gradient`` and
-``concurrent-learning`` (defaults: estimated derivatives) for the nominal command and for
+``concurrent-learning`` (its defaults, estimated derivatives; a design that runs concurrent
+learning keeps its own settings) for the nominal command and for
 ``r = 0``. For each concurrent-learning run the stack is replayed
 (:mod:`~mrac_analysis.certificates.stack_history`) and its rank-condition certificate computed
 (:mod:`~mrac_analysis.certificates.rank_condition`). The runs' rows are in ``meta["rows"]``,
@@ -34,7 +35,9 @@ def _variants(design: Design) -> dict[tuple[str, str], Design]:
     for command in COMMANDS:
         base = design if command == "nominal" else design_with(design, {"command": {"r": "0"}})
         for law in LAWS:
-            out[(law, command)] = variant_design(base, law_from_options(law, {}))
+            # A scenario that runs concurrent learning is compared with its own settings.
+            given = design.law.settings() if design.law.name == law else {}
+            out[(law, command)] = variant_design(base, law_from_options(law, given))
     return out
 
 

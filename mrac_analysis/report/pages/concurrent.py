@@ -125,7 +125,7 @@ def concurrent_page(table: RunTable, *, lesson: bool = False, ran: str = "") -> 
     _axes(ax_lam, "Stack lambda_min(S) (log); ticks: stack events", "lambda_min(S) (–)", log=True)
     _axes(ax_e, "Tracking-error norm ||e|| (log scale)", "||e|| (–)", log=True)
     _figure_legend(fig, ax_th, top + 0.035)
-    text = _summary_text(table, by_run, certificates, histories)
+    text = _summary_text(table, by_run, certificates, histories, lesson=lesson)
     if not lesson:
         text = without_problem_numbers(text)
     fig.text(0.04, 0.275, _wrap(plain_text(text), 175), fontsize=FONT, va="top", linespacing=1.35)
@@ -137,6 +137,8 @@ def _summary_text(
     by_run: Mapping[str, Mapping[str, Any]],
     certificates: Mapping[str, Any],
     histories: Mapping[str, Any],
+    *,
+    lesson: bool = False,
 ) -> str:
     parts = []
     for command, name in (("zero", "With r = 0 (problem 5)"), ("nominal", "With the nominal r")):
@@ -145,30 +147,65 @@ def _summary_text(
         cert = certificates.get(f"concurrent-learning/{command}")
         if not grad or not cl or cert is None:
             continue
-        parts.append(
+        head = (
             f"{name} the gradient law ends at ||thetatilde|| = "
             f"{_g(grad.get('final_parameter_error'))}, concurrent learning at "
             f"{_g(cl.get('final_parameter_error'))} "
             f"({_ratio(grad.get('final_parameter_error'), cl.get('final_parameter_error'))} "
-            f"smaller); its stack has full rank from t = {_g(cert.holds_from)} s "
-            f"(lambda_min = {_g(cert.lambda_min)}), the bound guarantees a rate of "
-            f"{_g(cert.guaranteed_rate)}/s and the run decays at {_g(cert.measured_rate)}/s."
+            "smaller); "
         )
+        if cert.rank_condition:
+            parts.append(
+                head + f"its stack has full rank from t = {_g(cert.holds_from)} s "
+                f"(lambda_min = {_g(cert.lambda_min)}), the bound guarantees a rate of "
+                f"{_g(cert.guaranteed_rate)}/s and the run decays at {_g(cert.measured_rate)}/s."
+            )
+        else:
+            parts.append(
+                head + "its stack never reaches full rank (lambda_min(S) = 0: the recorded data "
+                "leave a direction of the estimate unexcited), so no rate is guaranteed."
+            )
     history = next(iter(histories.values()), None)
     if history is not None:
         size = int(table.meta.get("state_size", 0))
+        direct = getattr(history, "mu", None) is not None
+        known = (
+            "the reference model's Am, bm and the input direction b (A and Lambda stay unknown: "
+            "1/Lambda is estimated with the gains)"
+            if direct
+            else "the plant's known A, b"
+        )
         parts.append(
-            "Costs: the plant's known A, b; derivatives from measured states (a least-squares "
+            f"Costs: {known}; derivatives from measured states (a least-squares "
             "slope over 2d + 1 samples: each point enters d steps late, and their errors set "
             f"the floor, the dashed bound's ball); a law state of {size} numbers; one p x p "
             "product per RK4 stage and, per candidate, one p x p eigenvalue problem per stack "
-            "point. Tracking and control effort are the gradient law's or better (table); with "
-            "r = 0 the gradient law's wrong estimate makes the loop decay faster than the "
-            "reference model, which concurrent learning follows. The bound assumes exact "
-            "recorded model errors (estimated: outside the ball), no noise, disturbance or "
-            "saturation."
+            "point. "
+            + (
+                "Tracking and control effort are the gradient law's or better (table); with "
+                "r = 0 the gradient law's wrong estimate makes the loop decay faster than the "
+                "reference model, which concurrent learning follows. "
+                if lesson
+                else _tracking_text(by_run)
+            )
+            + "The bound assumes exact recorded model errors (estimated: outside the ball), no "
+            "noise, disturbance or saturation."
         )
     return " ".join(parts) or "No concurrent-learning run finished."
+
+
+def _tracking_text(by_run: Mapping[str, Mapping[str, Any]]) -> str:
+    """Final ||e|| of concurrent learning against the gradient law's, per command."""
+    said = []
+    for command, name in (("nominal", "the nominal r"), ("zero", "r = 0")):
+        grad = by_run.get(f"gradient/{command}", {}).get("final_tracking_error")
+        cl = by_run.get(f"concurrent-learning/{command}", {}).get("final_tracking_error")
+        if grad is None or cl is None or not grad > 0:
+            continue
+        said.append(f"{_g(cl / grad)}x the gradient law's with the {name}")
+    if not said:
+        return ""
+    return "Final ||e|| of concurrent learning: " + ", ".join(said) + ". "
 
 
 def draw(table: RunTable, results: ReportResults) -> Figure:
