@@ -145,6 +145,14 @@ def _summary_text(
         grad = by_run.get(f"gradient/{command}", {})
         cl = by_run.get(f"concurrent-learning/{command}", {})
         cert = certificates.get(f"concurrent-learning/{command}")
+        status = str(cl.get("status", "ok"))
+        if cl and status != "ok":
+            parts.append(
+                f"{name} concurrent learning did not finish ({status}): its stack term is stiff, "
+                "RK4 needs dt gamma_c lambda_max(Gamma) lambda_max(S) < 2.78 (docs/laws.md); "
+                "a smaller adaptation.gamma_c or dt runs it."
+            )
+            continue
         if not grad or not cl or cert is None:
             continue
         head = (
@@ -200,9 +208,9 @@ def _tracking_text(by_run: Mapping[str, Mapping[str, Any]]) -> str:
     for command, name in (("nominal", "the nominal r"), ("zero", "r = 0")):
         grad = by_run.get(f"gradient/{command}", {}).get("final_tracking_error")
         cl = by_run.get(f"concurrent-learning/{command}", {}).get("final_tracking_error")
-        if grad is None or cl is None or not grad > 0:
+        if grad is None or cl is None or not grad > 0 or not math.isfinite(cl):
             continue
-        said.append(f"{_g(cl / grad)}x the gradient law's with the {name}")
+        said.append(f"{_g(cl / grad)}x the gradient law's with {name}")
     if not said:
         return ""
     return "Final ||e|| of concurrent learning: " + ", ".join(said) + ". "
