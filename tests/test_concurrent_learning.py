@@ -357,8 +357,51 @@ def test_direct_form_in_the_sampled_loop_and_under_noise(wing: ma.Design, extra)
     assert hist.mu is not None and hist.mu[-1] == pytest.approx(1.0 / 3.0, rel=0.02)
 
 
+KNOWN_H = """
+name = "lesson-known-h"
+title = "The lesson's plant with a known matched term"
+[plant]
+states = ["x1", "x2"]
+inputs = ["u"]
+parameters = { theta1 = 1.2, theta2 = -0.4 }
+equations = ["x2", "theta1*sin(x1) + theta2*x1*x2 + u + 0.5*x1**2 + cos(x2)"]
+initial_state = [0.8, -0.3]
+[reference_model]
+A = [[0, 1], [-4, -3]]
+B = [[0], [4]]
+[command]
+r = "0.8*sin(0.7*t) + 0.35*sin(1.9*t)"
+[adaptation]
+law = "concurrent-learning"
+gamma = [8, 8]
+[simulation]
+dt = 0.001
+t_final = 20.0
+"""
+
+
+def test_a_known_term_h_enters_the_recorded_model_error(tmp_path: Path) -> None:
+    """With h(x) = 0.5 x1^2 + cos(x2) known, Delta_j = b^+ (xdot_j - A x_j - b u_j - b h_j):
+    the oracle's rows satisfy phi_j^T theta = Delta_j to rounding (the stack saw h: without
+    it the residual would be |h_j| ~ 1), estimated derivatives to the smoother's error, and
+    the estimate converges as on the lesson (the control cancels h): final ||thetatilde|| at
+    least 1000x below the gradient law's (measured 1.87e-5 against 0.216)."""
+    path = tmp_path / "known-h.toml"
+    path.write_text(KNOWN_H)
+    design = ma.load_scenario(str(path))
+    assert str(design.plant.h) == "0.5*x1**2 + cos(x2)"
+    oracle = design_with(design, {"adaptation.xdot": "exact"})
+    stack = stack_history(oracle, ma.simulate(oracle)).stack
+    assert np.max(np.abs(stack.phi @ oracle.plant.theta - stack.delta)) <= 1e-12
+    run = ma.simulate(design)
+    stack = stack_history(design, run).stack
+    assert np.max(np.abs(stack.phi @ design.plant.theta - stack.delta)) <= 1e-3
+    gradient = ma.simulate(design_with(design, {"adaptation.law": "gradient"})).metrics()
+    assert run.metrics().final_parameter_error * 1000.0 <= gradient.final_parameter_error
+
+
 def test_refuses_several_inputs_by_name() -> None:
-    with pytest.raises(ScenarioError, match=r"concurrent-learning"):
+    with pytest.raises(ScenarioError, match=r"concurrent-learning.*one input.*2 inputs \(da, dr\)"):
         design_with(ma.load_scenario("aircraft-lateral-direct"), LAW)
 
 

@@ -99,7 +99,11 @@ def stack_history(design: Design, run: Trajectory | None = None) -> StackHistory
     noise = inputs.noise if inputs.has_noise else np.zeros((run.t.shape[0], n))
     x_seen = np.ascontiguousarray(run.x + noise[: run.t.shape[0]])
     phi = np.empty((x_seen.shape[0], p))
-    kernel.regressor_samples(x_seen, np.ascontiguousarray(run.r), np.ascontiguousarray(run.t), phi)
+    r_c, t_c = np.ascontiguousarray(run.r), np.ascontiguousarray(run.t)
+    kernel.regressor_samples(x_seen, r_c, t_c, phi)
+    h = np.zeros((x_seen.shape[0], 1))
+    if not _is_zero(design.plant.h):
+        kernel.known_terms(x_seen, r_c, t_c, h)
     params = law.pack(p)
     post_step = _compiled_post_step()
     layout = law.layout(n, p)
@@ -133,7 +137,7 @@ def stack_history(design: Design, run: Trajectory | None = None) -> StackHistory
         rows = state[lo:hi].copy()
         ctx = LawContext(
             float(run.t[k]), x_seen[k], float(run.r[k]), u, errors[k], float(run.sigma[k]),
-            phi[k], theta_k.copy(), state, design.gamma, params, step, no_filter,
+            phi[k], theta_k.copy(), state, design.gamma, params, step, no_filter, float(h[k, 0]),
         )  # fmt: skip
         post_step(ctx)
         if state[H_EVENTS] != before:
@@ -169,6 +173,13 @@ def stack_history(design: Design, run: Trajectory | None = None) -> StackHistory
         oracle=law.xdot == "exact",
         mu=np.array(mus) if layout.extra else None,
     )
+
+
+def _is_zero(expr: Any) -> bool:
+    try:
+        return bool(expr == 0)
+    except TypeError:  # pragma: no cover - a sympy matrix
+        return False
 
 
 def _compiled_post_step() -> Any:

@@ -102,8 +102,6 @@ class ConcurrentStudy(Study):
     def applies(self, design: Design, config: ExperimentsConfig) -> str | None:
         if design.plant.n_inputs > 1:
             return "concurrent learning runs with one input (its stack is one channel's)"
-        if design.plant.h != 0:
-            return "concurrent learning needs a plant without a known matched term h(x)"
         return None
 
     def designs(self, design: Design, config: ExperimentsConfig, prepared: Any) -> list[Design]:

@@ -24,7 +24,10 @@ moment:
 ``filtered``
     a law with ``filters = True`` (the MIT rule's sensitivity filters): its continuous state,
     one entry per estimate, integrated by RK4 with the plant from the rate its
-    ``filter_rate(ctx, out)`` writes (empty for every other law).
+    ``filter_rate(ctx, out)`` writes (empty for every other law);
+``h``
+    the known matched term ``h(x)`` at that moment (the sample's in ``post_step``; with several
+    inputs, the block's input's), which the control cancels (0 for most plants).
 
 ``update(ctx, out)`` writes ``thetahat_dot`` into ``out`` at every RK4 stage (or sample).
 ``post_step(ctx)`` runs once after each estimator step: after every RK4 step, with the sample
@@ -79,6 +82,7 @@ LawContext = namedtuple(
         "params",
         "step",
         "filtered",
+        "h",
     ],
 )
 """The closed loop as a law's ``update`` / ``post_step`` see it (module docstring)."""
@@ -144,6 +148,7 @@ def law_context(
     state: Float1D = _EMPTY,
     step: float = 0.0,
     filtered: Float1D | None = None,
+    h: float = 0.0,
 ) -> Any:
     """A :data:`LawContext` for calling a law outside the kernel (tests, checks); ``x``
     defaults to ``e``, ``gamma`` to the identity, ``filtered`` to ``phi`` (filters at rest on
@@ -163,6 +168,7 @@ def law_context(
         params=params,
         step=float(step),
         filtered=phi if filtered is None else filtered,
+        h=float(h),
     )
 
 

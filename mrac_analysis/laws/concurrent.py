@@ -1,10 +1,10 @@
 """Concurrent learning: the gradient law plus a history stack of recorded data (Chowdhary &
 Johnson 2010, 2011), for a known input gain (the lesson's form) and for the direct form.
 
-Known input gain (``A``, ``b`` the plant's known part, ``h = 0``):
+Known input gain (``A``, ``b`` and the known term ``h`` the plant's known part):
 
     thetahat_dot = Gamma (phi(x) e^T P b - gamma_c sum_j phi_j eps_j),
-    eps_j = thetahat^T phi_j - Delta_j,   Delta_j = b^+ (xdot_j - A x_j - b u_j):
+    eps_j = thetahat^T phi_j - Delta_j,   Delta_j = b^+ (xdot_j - A x_j - b u_j - b h(x_j)):
 
 the recorded model error ``Delta_j`` equals ``theta^T phi_j`` when ``xdot_j`` is exact, so the
 stack term is ``-gamma_c Gamma S thetatilde`` with ``S = sum_j phi_j phi_j^T``, and
@@ -16,10 +16,11 @@ Direct form (one input, ``Lambda`` unknown with known sign, estimate ``w = [Thet
 error of ``w`` alone can be formed from data. The matching conditions ``A + b Lambda kx*^T = Am``,
 ``b Lambda kr* = bm`` give, at every recorded point,
 
-    y_j = b^+ (xdot_j - Am x_j - bm r_j) = Lambda (u_j + w*^T omega_j),
+    y_j = b^+ (xdot_j - Am x_j - bm r_j) = Lambda (u_j + h_j + w*^T omega_j),
 
-linear in ``(w*, mu = 1/Lambda)``: ``u_j + w*^T omega_j - mu y_j = 0``. The law estimates ``mu``
-too (in its own state, from 0), with the error ``eps_j = u_j + w^T omega_j - mu y_j`` on the
+linear in ``(w*, mu = 1/Lambda)``: ``u_j + h_j + w*^T omega_j - mu y_j = 0`` (``h_j`` the known
+term the control cancels, ``LawContext.h``). The law estimates ``mu`` too (in its own state,
+from 0), with the error ``eps_j = u_j + h_j + w^T omega_j - mu y_j`` on the
 stack vector ``psi_j = [omega_j; -y_j]``:
 
     w_dot = Gamma (omega sigma - gamma_c sum_j omega_j eps_j),
@@ -210,21 +211,21 @@ class ConcurrentLearning(AdaptiveLaw):
     ) -> ConcurrentLearning:
         """The law bound to the plant's known part: ``A``, ``b^+`` and, for the oracle, the
         true ``theta`` (known gain); ``Am``, ``b^+``, ``b^+ bm`` and, for the oracle, ``w*`` and
-        ``Lambda`` (direct form, which needs ``reference``). Refuses a known term ``h``."""
+        ``Lambda`` (direct form, which needs ``reference``). A known term ``h`` reaches the law
+        as ``ctx.h``; several inputs are refused."""
         import copy
 
-        if not _is_zero(plant.h):
+        if plant.n_inputs > 1:
+            names = ", ".join(str(u) for u in plant.inputs)
             raise ScenarioError(
-                f"adaptation.law: law 'concurrent-learning' needs a plant without a known "
-                f"matched term h(x) (this plant's h = {plant.h})"
+                f"adaptation.law: law 'concurrent-learning' runs with one input (its stack is "
+                f"one channel's); this plant has {plant.n_inputs} inputs ({names})"
             )
         bound = copy.copy(self)
         theta = np.asarray(plant.theta, dtype=np.float64)
         if plant.is_direct:
-            if plant.n_inputs > 1 or reference is None:
-                # Several inputs are refused by name before this by the kernel's support check;
-                # without the reference model the law stays unbound (the gradient law).
-                return bound
+            if reference is None:
+                return bound  # not bound without the reference model: the gradient law
             b = np.asarray(plant.b, dtype=np.float64).reshape(-1)
             b_pinv = b / float(b @ b)
             bm = np.asarray(reference.bm, dtype=np.float64).reshape(-1)
@@ -307,10 +308,3 @@ def exact_gamma_c(value: float) -> sympy.Expr:
     from .base import exact
 
     return exact(value)
-
-
-def _is_zero(expr: Any) -> bool:
-    try:
-        return bool(expr == 0) or bool(getattr(expr, "is_zero", False))
-    except TypeError:
-        return False

@@ -91,7 +91,7 @@ def concurrent_post_step(ctx: LawContext) -> None:
     d = int(params[P_D])
     exact = params[P_MODE] == EXACT
     width = 1 if exact else 2 * d + 1
-    row_len = n + p + 2
+    row_len = n + p + 3
     off_s = int(params[P_OFF_S])
     off_v = int(params[P_OFF_V])
     off_last = int(params[P_OFF_LAST])
@@ -109,7 +109,7 @@ def concurrent_post_step(ctx: LawContext) -> None:
             g += st[off_s + p * pa + j] * theta_hat[j]
         g += st[off_s + p * pa + p] * st[H_MU]
         st[H_MU] -= ctx.step * params[P_GC] * params[off_dir + 2] * g
-    # The ring of past samples: [t, u, x (n), phi (p)] per row, the newest at H_HEAD.
+    # The ring of past samples: [t, u, h, x (n), phi (p)] per row, the newest at H_HEAD.
     head = int(st[H_HEAD]) + 1
     if head >= width or st[H_SEEN] == 0.0:
         head = 0
@@ -117,10 +117,11 @@ def concurrent_post_step(ctx: LawContext) -> None:
     row = off_ring + head * row_len
     st[row] = ctx.t
     st[row + 1] = ctx.u
+    st[row + 2] = ctx.h
     for i in range(n):
-        st[row + 2 + i] = x[i]
+        st[row + 3 + i] = x[i]
     for j in range(p):
-        st[row + 2 + n + j] = phi[j]
+        st[row + 3 + n + j] = phi[j]
     if st[H_SEEN] < width:
         st[H_SEEN] += 1.0
     if st[H_SEEN] >= width:
@@ -129,7 +130,7 @@ def concurrent_post_step(ctx: LawContext) -> None:
         if mid < 0:
             mid += width
         crow = off_ring + mid * row_len
-        cphi = crow + 2 + n
+        cphi = crow + 3 + n
         norm2 = 0.0
         diff2 = 0.0
         for j in range(p):
@@ -140,7 +141,7 @@ def concurrent_post_step(ctx: LawContext) -> None:
         nov = params[P_NOV]
         if norm2 > 0.0 and (st[H_EVENTS] == 0.0 or diff2 >= nov * nov * norm2):
             # The candidate's stack vector psi (at off_last): phi, and with the direct form
-            # -y, y = b^+ (xdot - Am x - bm r) = Lambda (u + w*^T phi).
+            # -y, y = b^+ (xdot - Am x - bm r) = Lambda (u + h + w*^T phi).
             for j in range(p):
                 st[off_last + j] = st[cphi + j]
             delta = 0.0
@@ -148,8 +149,8 @@ def concurrent_post_step(ctx: LawContext) -> None:
                 for j in range(p):
                     delta += params[off_th + j] * st[cphi + j]
                 if direct:
-                    st[off_last + p] = -params[off_dir + 1] * (st[crow + 1] + delta)
-                    delta = -st[crow + 1]
+                    st[off_last + p] = -params[off_dir + 1] * (st[crow + 1] + st[crow + 2] + delta)
+                    delta = -st[crow + 1] - st[crow + 2]
             else:
                 # Least-squares slope over the window, centred on the candidate.
                 t0 = st[off_ring + (mid - d + width) % width * row_len]
@@ -163,17 +164,19 @@ def concurrent_post_step(ctx: LawContext) -> None:
                     for m in range(1, d + 1):
                         up = off_ring + (mid + m) % width * row_len
                         down = off_ring + (mid - m + width) % width * row_len
-                        slope += m * (st[up + 2 + i] - st[down + 2 + i])
+                        slope += m * (st[up + 3 + i] - st[down + 3 + i])
                     xdot = slope / (denom * step)
                     for q in range(n):
-                        xdot -= params[P_MODEL + i * n + q] * st[crow + 2 + q]
+                        xdot -= params[P_MODEL + i * n + q] * st[crow + 3 + q]
                     delta += params[off_b + i] * xdot
                 if direct:
                     r_c = -st[cphi + int(params[off_dir + 3])]
                     st[off_last + p] = -(delta - params[off_dir] * r_c)
-                    delta = -st[crow + 1]
+                    delta = -st[crow + 1] - st[crow + 2]
                 else:
+                    # Delta = b^+ (xdot - A x) - u - h: b^+ b = 1.
                     delta -= st[crow + 1]
+                    delta -= st[crow + 2]
             count = int(st[H_COUNT])
             slot = count if count < size else -1
             lam_best = st[H_LAMBDA]

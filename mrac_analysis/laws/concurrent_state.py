@@ -10,9 +10,9 @@ regressor.
 ``state`` (:class:`StateLayout`): a header ``[count, samples seen, ring head, events,
 lambda_min(S), time of the last event, mu]``, then ``S = sum psi_j psi_j^T`` (``q x q``),
 ``v = sum psi_j Delta_j``, the last candidate's ``psi``, the stack (``stack_size`` rows of
-``[psi_j (q), Delta_j, t_j]``), the ring of past samples (``width`` rows of ``[t, u, x (n),
-phi (p)]``) and a ``q x q`` work matrix. The stack vector ``psi`` is ``phi`` (``q = p``) with a
-known input gain and ``[phi; -y]`` (``q = p + 1``) in the direct form.
+``[psi_j (q), Delta_j, t_j]``), the ring of past samples (``width`` rows of ``[t, u, h,
+x (n), phi (p)]``) and a ``q x q`` work matrix. The stack vector ``psi`` is ``phi``
+(``q = p``) with a known input gain and ``[phi; -y]`` (``q = p + 1``) in the direct form.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ class StateLayout:
 
     @property
     def work(self) -> int:
-        return self.ring + self.width * (self.n + self.p + 2)
+        return self.ring + self.width * (self.n + self.p + 3)
 
     @property
     def total(self) -> int:

@@ -82,6 +82,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
     u = 0.0
     u_cmd = 0.0
     sigma = 0.0
+    h_k = 0.0  # the known term h(x) at the sample (LawContext.h)
     u_hold = 0.0
     ucmd_hold = 0.0
     sigma_hold = 0.0
@@ -127,9 +128,9 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                 for i in range(n):
                     xmeas[i] = z[i] + noise[noise_row, i]
                 model_calls(xmeas, meas_calls)
-                u_cmd, sigma = controller(xmeas, t, meas_calls, z, Pb, kx, kr, r, phi, e)
+                u_cmd, sigma, h_k = controller(xmeas, t, meas_calls, z, Pb, kx, kr, r, phi, e)
             else:
-                u_cmd, sigma = controller(z, t, calls, z, Pb, kx, kr, r, phi, e)
+                u_cmd, sigma, h_k = controller(z, t, calls, z, Pb, kx, kr, r, phi, e)
             u = limit if u_cmd > limit else (-limit if u_cmd < -limit else u_cmd)
             # K_LAW_POST: the law has a post_step (compiled in; without one nothing reads the
             # sample's copies after an RK4 step, and numba prunes them and the call).
@@ -146,50 +147,22 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                 if not (K_SAT_MODE == SAT_FREEZE and u != u_cmd):
                     for j in range(p):
                         theta_hat[j] = z[2 * n + j]
-                    law_update(
-                        LawContext(
-                            t,
-                            x_seen,
-                            r,
-                            u,
-                            e,
-                            sigma,
-                            phi,
-                            theta_hat,
-                            state,
-                            gamma,
-                            law_params,
-                            ts,
-                            filt,
-                        ),
-                        thdot,
-                    )
+                    # One context for the update and post_step (theta_hat changes in place).
+                    ctx = LawContext(
+                        t, x_seen, r, u, e, sigma, phi, theta_hat, state, gamma, law_params, ts,
+                        filt, h_k,
+                    )  # fmt: skip
+                    law_update(ctx, thdot)
                     for j in range(p):
                         theta_hat[j] += ts * thdot[j]
                     if K_LAW_POST:
-                        law_post(
-                            LawContext(
-                                t,
-                                x_seen,
-                                r,
-                                u,
-                                e,
-                                sigma,
-                                phi,
-                                theta_hat,
-                                state,
-                                gamma,
-                                law_params,
-                                ts,
-                                filt,
-                            )
-                        )
+                        law_post(ctx)
                     for j in range(p):
                         z[2 * n + j] = theta_hat[j]
                     if K_HAS_NOISE:
-                        u_cmd, _ = controller(xmeas, t, meas_calls, z, Pb, kx, kr, r, phi, e)
+                        u_cmd, _, _ = controller(xmeas, t, meas_calls, z, Pb, kx, kr, r, phi, e)
                     else:
-                        u_cmd, _ = controller(z, t, calls, z, Pb, kx, kr, r, phi, e)
+                        u_cmd, _, _ = controller(z, t, calls, z, Pb, kx, kr, r, phi, e)
                     u = limit if u_cmd > limit else (-limit if u_cmd < -limit else u_cmd)
                 u_hold = u
                 ucmd_hold = u_cmd
@@ -266,6 +239,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             u_stage = u
             ucmd_stage = u_cmd
             sigma_stage = sigma
+            h_stage = h_k
             if s == 0:
                 for i in range(m):
                     ztmp[i] = z[i]
@@ -291,11 +265,11 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                         for i in range(n):
                             xmeas[i] = ztmp[i] + noise[noise_row, i]
                         model_calls(xmeas, meas_calls)
-                        ucmd_stage, sigma_stage = controller(
+                        ucmd_stage, sigma_stage, h_stage = controller(
                             xmeas, ts_stage, meas_calls, ztmp, Pb, kx, kr, r_stage, phi, e
                         )
                     else:
-                        ucmd_stage, sigma_stage = controller(
+                        ucmd_stage, sigma_stage, h_stage = controller(
                             ztmp, ts_stage, calls, ztmp, Pb, kx, kr, r_stage, phi, e
                         )
                     u_stage = (
@@ -349,6 +323,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                         law_params,
                         dt,
                         filt,
+                        h_stage,
                     ),
                     thdot,
                 )
@@ -374,6 +349,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                         law_params,
                         dt,
                         filt,
+                        h_stage,
                     ),
                     fdot,
                 )
@@ -409,6 +385,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                     law_params,
                     dt,
                     filt,
+                    h_k,
                 )
             )
             for j in range(p):

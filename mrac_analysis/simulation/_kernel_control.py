@@ -20,10 +20,12 @@ counts per call that the one-input loop avoids (see ``_kernel_body.py``).
 def controller(x, t, calls, zs, Pb, kx, kr, r, phi, e):
     """The controller at the state ``x`` it sees, with the reference state and the estimate read
     from ``zs = [., xm, thetahat]`` and ``calls`` the model calls at ``x``: fills ``phi(x)`` and
-    ``e = x - xm`` and returns ``(u_cmd, sigma)``, the commanded control
-    ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` (section 3) and ``sigma = e^T P b``."""
+    ``e = x - xm`` and returns ``(u_cmd, sigma, h)``, the commanded control
+    ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` (section 3), ``sigma = e^T P b`` and the
+    known term ``h(x)``."""
     n = N_STATES
-    u_cmd = kr * r - regressor(x, r, t, calls, phi)
+    h = regressor(x, r, t, calls, phi)
+    u_cmd = kr * r - h
     sigma = 0.0
     for i in range(n):
         e[i] = x[i] - zs[n + i]
@@ -31,12 +33,13 @@ def controller(x, t, calls, zs, Pb, kx, kr, r, phi, e):
         u_cmd += kx[i] * x[i]
     for j in range(N_PARAMS):
         u_cmd -= zs[2 * n + j] * phi[j]
-    return u_cmd, sigma
+    return u_cmd, sigma, h
 
 
 # Rows of iv: the sample's control, commanded control and sigma; the same three at the RK4
 # stage (in that order: a stage starts from a copy of the sample's); the known terms h; sigma
-# at the sample for post_step; the held values of the sampled loop. The commands are the
+# at the sample for post_step; the held values of the sampled loop; h at the sample for
+# post_step. The commands are the
 # tuple command(t) returns. ``work`` is run's buffers: (xmeas, calls, meas_calls, phi, e,
 # x_seen, e_k, phi_k, theta_hat, thdot, state, filt).
 IN_U = 0
@@ -50,7 +53,8 @@ IN_SIGMAK = 7
 IN_UH = 8
 IN_UCMDH = 9
 IN_SIGMAH = 10
-N_IV = 11
+IN_HK = 11
+N_IV = 12
 
 
 @njit(error_model="numpy")
@@ -112,6 +116,7 @@ def sample_inputs(t, noise_row, r, z, iv, work, noise, Pb, gamma, law_params, li
             phi_k[j] = phi[j]
         for c in range(N_INPUTS):
             iv[IN_SIGMAK, c] = iv[IN_SIGMA, c]
+            iv[IN_HK, c] = iv[IN_H, c]
     if not K_SAMPLED:
         return
     for c in range(N_INPUTS):
@@ -134,6 +139,7 @@ def sample_inputs(t, noise_row, r, z, iv, work, noise, Pb, gamma, law_params, li
             law_params,
             ts,
             filt,
+            iv[IN_H, c],
         )
         law_update(ctx, thdot)
         for j in range(p):
@@ -198,6 +204,7 @@ def law_inputs(t, ztmp, kd, r, iv, work, gamma, law_params, step):
             law_params,
             step,
             filt,
+            iv[IN_H, c],
         )
         law_update(ctx, thdot)
         for j in range(p):
@@ -229,6 +236,7 @@ def post_inputs(t, z, r, iv, work, gamma, law_params, step):
             law_params,
             step,
             filt,
+            iv[IN_HK, c],
         )
         law_post(ctx)
         for j in range(p):

@@ -58,3 +58,20 @@ def regressor_samples(X, R, T, out):
             regressor(X[k], R[k], T[k], calls, row, h)
         for j in range(N_PARAMS):
             out[k, j] = row[j]
+
+
+@njit(cache=True, error_model="numpy")
+def known_terms(X, R, T, out):
+    """The known matched term ``h(x_k, r_k, t_k)`` of each input for each row of ``X`` (``out``
+    is ``N x N_INPUTS``; the replay of a law that reads ``LawContext.h``)."""
+    row = np.zeros(N_PARAMS)
+    calls = np.zeros(N_CALLS)
+    h = np.zeros(N_INPUTS)
+    for k in range(X.shape[0]):
+        model_calls(X[k], calls)
+        if N_INPUTS == 1:
+            out[k, 0] = regressor(X[k], R[k], T[k], calls, row)
+        else:
+            regressor(X[k], R[k], T[k], calls, row, h)
+            for c in range(N_INPUTS):
+                out[k, c] = h[c]
