@@ -3,7 +3,7 @@
 The kernel's ``sigma = e^T P b`` and the Lyapunov certificate use this one solve:
 :func:`lyapunov_matrix` is what the simulation runs with, and
 :func:`~mrac_analysis.certificates.lyapunov.lyapunov_certificate` takes the same ``P`` and checks
-it (residual, symmetry, definiteness, and agreement with ``control.lyap`` as a cross-check).
+it (residual, symmetry, definiteness, and agreement with an independent vectorised solve).
 Only scipy is imported, lazily: ``control`` takes about a second to import, more than a whole
 simulation.
 """

@@ -53,7 +53,7 @@ class Certificate(ABC):
     margin : float
         How far inside the claim the evidence is (its meaning is stated by each certificate).
     method : str
-        How the evidence was produced (``"control.lyap"``, ``"cvxpy/CLARABEL"``, ...).
+        How the evidence was produced (``"cvxpy/CLARABEL"``, ...).
     notes : tuple of str
         Anything the reader should know (symmetrised inputs, inaccurate solves, conditioning).
     """

@@ -1,15 +1,18 @@
 """The Lyapunov matrix ``P`` of ``Am^T P + P Am = -Q`` (lesson section 5, problem 4), verified.
 
 ``P`` is the one the simulation uses, :func:`mrac_analysis.lyapunov_equation.lyapunov_matrix`
-(scipy), and is checked here by its residual, symmetry and eigenvalues, and against
-``control.lyap`` (which solves ``A X + X A^T + Q = 0``, so the lesson's ``P`` is
-``lyap(Am.T, Q)``) as an independent cross-check. When ``Am`` and
+(scipy's Bartels-Stewart solver), and is checked here by its residual, symmetry and eigenvalues,
+and against an independent solve of the same equation: the ``n (n + 1) / 2`` linear equations
+of the upper triangle by LU in numpy (:func:`vectorised_lyapunov`). ``control.lyap`` is not the
+cross-check: without slycot it calls the very scipy routine that produced ``P``, on the same
+input, so it could never disagree (and its import costs more than a second). When ``Am`` and
 ``Q`` are rational the exact rational ``P`` is also solved in exact arithmetic and checked to
 satisfy the equation exactly.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import weakref
 from dataclasses import dataclass
@@ -29,7 +32,13 @@ from .registry import CertificateKind, CertifyContext
 if TYPE_CHECKING:
     from ..design import Design
 
-__all__ = ["LyapunovCertificate", "design_lyapunov", "exact_lyapunov", "lyapunov_certificate"]
+__all__ = [
+    "LyapunovCertificate",
+    "design_lyapunov",
+    "exact_lyapunov",
+    "lyapunov_certificate",
+    "vectorised_lyapunov",
+]
 
 # Above this order the exact solve (n(n+1)/2 rational unknowns) is skipped.
 EXACT_MAX_ORDER = 8
@@ -136,6 +145,35 @@ def exact_lyapunov(Am: ArrayLike, Q: ArrayLike) -> tuple[tuple[Fraction, ...], .
     return tuple(rows)
 
 
+def vectorised_lyapunov(Am: ArrayLike, Q: ArrayLike) -> Float2D:
+    """``P = P^T`` of ``Am^T P + P Am = -Q`` from the vectorised equation, by LU in numpy.
+
+    The unknowns are the ``n (n + 1) / 2`` entries of the upper triangle of ``P`` and the
+    equations the same entries of ``Am^T P + P Am + Q``: a different algorithm from the
+    Bartels-Stewart (Schur) solver of :func:`~mrac_analysis.lyapunov_equation.lyapunov_matrix`,
+    so the two agree only when both are right. The equations are singular exactly when two
+    eigenvalues of ``Am`` sum to zero (``numpy.linalg.LinAlgError``).
+    """
+    A = np.asarray(Am, dtype=np.float64)
+    Qm = np.asarray(Q, dtype=np.float64)
+    n = A.shape[0]
+    rows, cols = np.triu_indices(n)
+    operator = np.empty((rows.shape[0], rows.shape[0]))
+    for k, (i, j) in enumerate(zip(rows.tolist(), cols.tolist(), strict=True)):
+        # Am^T S + S Am for the basis matrix S = e_i e_j^T + e_j e_i^T (e_i e_i^T when i = j):
+        # X = Am^T S has column j equal to row i of Am and column i equal to row j.
+        x = np.zeros((n, n))
+        x[:, j] += A[i]
+        if i != j:
+            x[:, i] += A[j]
+        operator[:, k] = (x + x.T)[rows, cols]
+    upper = np.linalg.solve(operator, -Qm[rows, cols])
+    P = np.zeros((n, n))
+    P[rows, cols] = upper
+    P[cols, rows] = upper
+    return P
+
+
 def _exact_check(Am: Float2D, Q: Float2D, P: tuple[tuple[Fraction, ...], ...]) -> bool:
     n = len(P)
     A = [[_rational(float(v)) or Fraction(0) for v in row] for row in Am]
@@ -156,7 +194,7 @@ def lyapunov_certificate(
     Am: ArrayLike, Q: ArrayLike, *, notes: tuple[str, ...] = (), exact: bool = True
 ) -> LyapunovCertificate:
     """Solve ``Am^T P + P Am = -Q`` as the simulation does (:func:`lyapunov_matrix`) and verify
-    it, with ``control.lyap`` as a cross-check.
+    it, with the independent :func:`vectorised_lyapunov` as a cross-check.
 
     Parameters
     ----------
@@ -164,7 +202,7 @@ def lyapunov_certificate(
         Hurwitz reference-model matrix.
     Q : array_like, shape (n, n)
         Symmetric positive-definite weight (symmetrised here if asymmetric at rounding level,
-        relative 1e-12, as ``control.lyap`` rejects a ``Q`` asymmetric by 1e-15).
+        relative 1e-12: the equation's ``P`` is symmetric only for a symmetric ``Q``).
     notes : tuple of str
         Notes carried into the certificate (for instance from scenario validation).
     exact : bool
@@ -185,8 +223,6 @@ def lyapunov_certificate(
     CertificateError
         If the shapes do not fit or a solver fails.
     """
-    import control  # lazy: about a second to import
-
     A = np.asarray(Am, dtype=float)
     Qm = np.asarray(Q, dtype=float)
     if A.ndim != 2 or A.shape[0] != A.shape[1] or Qm.shape != A.shape:
@@ -198,11 +234,10 @@ def lyapunov_certificate(
     # along some direction, whatever P is (lesson section 5).
     Qm, note = as_positive_definite(Qm, key="Q", size=A.shape[0], allow_diagonal=False)
     if note:
-        all_notes.append(note + " before control.lyap")
+        all_notes.append(note + " before the solves")
     try:
         P, asymmetry = lyapunov_matrix_and_asymmetry(A, Qm)  # the simulation's P, bit for bit
-        P_control = np.asarray(control.lyap(A.T, Qm), dtype=float)
-    except Exception as exc:  # scipy and control raise several types (ValueError, LinAlgError)
+    except Exception as exc:  # scipy raises several types (ValueError, LinAlgError)
         raise CertificateError(
             f"lyapunov: the Lyapunov solve failed for Am = {A.tolist()}: {exc}"
         ) from exc
@@ -252,11 +287,14 @@ def lyapunov_certificate(
             f"P is ill-conditioned (cond {condition:.2e}); its smallest eigenvalue "
             "is near numerical resolution"
         )
-    # The cross-check: python-control's solver (SB03MD with slycot) must find the same P.
-    disagreement = float(np.abs(0.5 * (P_control + P_control.T) - P).max())
+    # The cross-check: another algorithm (LU on the vectorised equation) must find the same P.
+    try:
+        disagreement = float(np.abs(vectorised_lyapunov(A, Qm) - P).max())
+    except np.linalg.LinAlgError:  # two eigenvalues of Am sum to zero: no unique P
+        disagreement = math.inf
     agrees = disagreement <= 1e-9 * max(norm_p, 1.0)
     if not agrees:
-        all_notes.append(f"control.lyap's P differs from this P by {disagreement:.2e}")
+        all_notes.append(f"the vectorised solve's P differs from this P by {disagreement:.2e}")
     verified = (
         hurwitz
         and stability_margin > eig_resolution
@@ -276,11 +314,11 @@ def lyapunov_certificate(
             verified = False
     return LyapunovCertificate(
         verified=bool(verified),
-        checked="Am^T P + P Am + Q = 0 with P = P^T > 0 (re-checked in numpy, control.lyap agrees"
-        + (", exact rational solve" if P_exact is not None else "")
-        + ")",
+        checked="Am^T P + P Am + Q = 0 with P = P^T > 0 (re-checked in numpy, an independent "
+        "vectorised solve agrees" + (", exact rational solve" if P_exact is not None else "") + ")",
         margin=margin,
-        method="lyapunov_matrix(Am, Q) (scipy), cross-checked with control.lyap(Am.T, Q)",
+        method="lyapunov_matrix(Am, Q) (scipy), cross-checked by LU on the vectorised equation "
+        "(numpy)",
         notes=tuple(all_notes),
         P=P,
         P_exact=P_exact,
