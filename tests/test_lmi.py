@@ -45,8 +45,8 @@ def test_random_hurwitz_matrices_are_certified(n: int, seed: int) -> None:
     assert lmi_max < -cert.eps
     assert np.max(np.linalg.eigvalsh(cert.P)) <= 1.0 + 1e-7  # normalisation P <= I, solver tol 1e-8
     assert cert.margin > 0
-    # Supremum of the decay rate is -max Re eig = 0.5; bisection stops within 1e-6 relative, and
-    # the last verified alpha is at most a few 1e-6 below (solver accuracy ~1e-8 on the margin).
+    # Supremum of the decay rate is -max Re eig = 0.5; the rate is tried 5e-8 below it first, and
+    # the bracket narrows to 1e-6 relative when that does not verify (solver accuracy ~1e-8).
     assert cert.decay_rate is not None
     assert cert.decay_rate <= 0.5 * (1 + 1e-9)
     assert cert.decay_rate == pytest.approx(0.5, rel=1e-4)
@@ -70,7 +70,7 @@ def test_lesson_decay_rate_matches_spectral_abscissa() -> None:
     assert cert.spectral_abscissa == pytest.approx(-1.5, abs=1e-12)  # eig rounding ~1e-15
     assert cert.verified
     assert cert.decay_rate is not None
-    assert cert.decay_rate == pytest.approx(1.5, abs=1e-4)  # bisection 1e-6 relative + solver
+    assert cert.decay_rate == pytest.approx(1.5, abs=1e-4)  # 5e-8 relative below the supremum
     assert cert.decay_rate <= 1.5
     # The lesson's P (Q = I) certifies alpha = 1/(2 lambda_max(P)), since then
     # Am^T P + P Am + 2 alpha P = -I + 2 alpha P <= 0 (margin 0 up to rounding); the optimised
@@ -132,6 +132,49 @@ def test_jordan_block_is_certified_with_decay_rate_below_supremum() -> None:
     # verified rate stops where the margin falls under solver accuracy (about 1 - 1e-3 or better).
     assert cert.decay_rate is not None
     assert 0.99 < cert.decay_rate < 1.0
+
+
+def test_a_normal_Am_gets_its_decay_rate_from_one_solve(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The rate is tried just below the supremum -max Re eig(Am) = 1.5 (the eigenvalues): for the
+    lesson the first candidate verifies, so the certificate costs the margin solve and one more
+    (the bisection took 21). The reported rate is a true decay rate by an independent proof:
+    ``P = lyap((Am + alpha I)^T, I)`` gives ``Am^T P + P Am + 2 alpha P = -I``."""
+    calls = []
+    real_solve = lmi_module.solve
+
+    def counting(problem: object, solver: str) -> str:
+        calls.append(solver)
+        return real_solve(problem, solver)
+
+    monkeypatch.setattr(lmi_module, "solve", counting)
+    cert = lmi_certificate(LESSON_AM)
+    assert len(calls) == 2
+    assert cert.decay_rate == 1.5 * (1 - lmi_module.DECAY_GAPS[0])
+    assert cert.decay_rate_text() == "1.4999999"  # below the supremum at 8 digits
+    assert any("after 1 SDP solve," in note for note in cert.notes)
+    rate = cert.decay_rate
+    shifted = control.lyap((LESSON_AM + rate * np.eye(2)).T, np.eye(2))
+    assert np.linalg.eigvalsh(shifted)[0] > 0
+    assert check_lmi(LESSON_AM, shifted, alpha=rate)[1] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_the_decay_rate_never_exceeds_the_supremum_and_a_failing_candidate_is_bracketed(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """When the nearest candidates do not verify (here: refused above 1.4), the rate falls to the
+    next verified one and the bracket narrows to ``bisection_tol``: the largest verified alpha
+    below 1.4, never one that failed."""
+    real_verified = lmi_module._verified_at
+
+    def refuse_above(am: np.ndarray, p: object, alpha: float, eps: float) -> tuple[bool, float]:
+        ok, margin = real_verified(am, p, alpha, eps)
+        return (ok and alpha <= 1.4), margin
+
+    monkeypatch.setattr(lmi_module, "_verified_at", refuse_above)
+    cert = lmi_certificate(LESSON_AM, bisection_tol=1e-6)
+    assert cert.verified
+    assert cert.decay_rate is not None
+    assert 1.4 - 1.5e-6 <= cert.decay_rate <= 1.4
 
 
 def test_decay_rate_can_be_skipped() -> None:

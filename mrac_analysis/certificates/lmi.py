@@ -20,7 +20,7 @@ from ._solvers import import_cvxpy, select_solver, solve
 from .base import Certificate
 from .registry import CertificateKind, CertifyContext
 
-__all__ = ["LMICertificate", "check_lmi", "lmi_certificate", "lmi_resolution"]
+__all__ = ["DECAY_GAPS", "LMICertificate", "check_lmi", "lmi_certificate", "lmi_resolution"]
 
 RESOLUTION_FACTOR = 100.0
 """Multiple of ``n * machine-eps * ||.||`` below which an eigenvalue margin is not trusted."""
@@ -194,7 +194,7 @@ def _eigen_condition(am: Float2D) -> tuple[float, float]:
 def _margin_problem(cp: Any, am: Float2D) -> tuple[Any, Any, Any, Any]:
     """``max t`` s.t. ``t I <= P <= I`` and ``Am^T P + P Am + 2 alpha P <= -t I``.
 
-    ``alpha`` is a parameter so that the bisection re-solves one compiled problem. The bound
+    ``alpha`` is a parameter so that the decay rate re-solves one compiled problem. The bound
     ``P <= I`` makes the homogeneous LMI bounded; maximising ``t`` leaves room for the numpy
     re-check instead of a ``P`` whose eigenvalues sit exactly on the bound. The problem is always
     strictly feasible (``P = I/2`` with ``t`` very negative) and ``t* >= 0`` (``P = 0``), so the
@@ -220,6 +220,12 @@ def _verified_at(am: Float2D, p_value: Any, alpha: float, eps: float) -> tuple[b
     return bool(p_margin > p_res and lmi_margin > lmi_res), min(p_margin, lmi_margin)
 
 
+DECAY_GAPS: tuple[float, ...] = (5e-8, 5e-7, 5e-6, 5e-5, 5e-4, 5e-3, 5e-2, 0.5)
+"""Relative distances below the supremum ``-max Re eig(Am)`` at which the decay rate is tried,
+nearest first. 5e-8 is about where the lesson's margin falls under the solver's accuracy, and it
+keeps the rate's 8-digit text below the supremum's (``1.4999999`` for the lesson, not ``1.5``)."""
+
+
 def _decay_rate(
     problem: Any,
     p: Any,
@@ -229,8 +235,16 @@ def _decay_rate(
     spectral_abscissa: float,
     bisection_tol: float,
 ) -> tuple[float, list[str]]:
-    """Bisection for the largest verified ``alpha`` (lesson section 5, ``V`` decays like
-    ``exp(-2 alpha t)``); every candidate's ``P`` is re-checked in numpy."""
+    """The largest verified ``alpha`` (lesson section 5, ``V`` decays like ``exp(-2 alpha t)``).
+
+    Some ``P > 0`` has ``Am^T P + P Am + 2 alpha P < 0`` exactly when ``Am + alpha I`` is
+    Hurwitz, so the supremum is ``-max Re eig(Am)``, known from the eigenvalues and not attained.
+    The candidates are :data:`DECAY_GAPS` below it, nearest first; the first whose solver ``P``
+    passes the numpy re-check is the rate, refined by bisection towards the candidate before it
+    until the bracket is ``bisection_tol`` (relative) wide. A normal ``Am`` verifies at the first
+    candidate: one SDP solve. Every candidate's ``P`` is re-checked in numpy, so the rate is
+    exactly as certified as a bisection's.
+    """
     solves = 0
 
     def feasible(a: float) -> bool:
@@ -243,27 +257,28 @@ def _decay_rate(
             return False
         return status == "optimal" and _verified_at(am, p.value, a, 0.0)[0]
 
-    lo = 0.0
-    # -spectral_abscissa is the supremum; 1 % above it brackets it even when the computed
-    # eigenvalues of a nearly defective Am are off, and the bracket grows if it is not.
-    hi = 1.01 * max(-spectral_abscissa, 0.0) + 1e-12
-    for _ in range(8):
-        if not feasible(hi):
+    supremum = max(-spectral_abscissa, 0.0)
+    lo, hi = 0.0, supremum
+    for gap in DECAY_GAPS:
+        candidate = supremum * (1.0 - gap)
+        if candidate <= 0.0:
             break
-        lo, hi = hi, 2.0 * hi
-    else:
-        return lo, [f"decay rate: bracket did not close after {solves} solves; lower bound only"]
-    tol = bisection_tol * hi
-    while hi - lo > tol:
+        if feasible(candidate):
+            lo = candidate
+            break
+        hi = candidate
+    while hi - lo > bisection_tol * supremum:
         mid = 0.5 * (lo + hi)
         if feasible(mid):
             lo = mid
         else:
             hi = mid
     notes = [
-        f"decay rate {lo:.9g} = largest alpha verified in numpy after {solves} SDP solves "
-        f"(bisection to {bisection_tol:g} relative); its supremum is -max Re eig(Am) = "
-        f"{-spectral_abscissa:.9g}, where the LMI is only marginally feasible"
+        f"decay rate {lo:.9g} = largest alpha verified in numpy after {solves} SDP "
+        f"solve{'' if solves == 1 else 's'}, "
+        f"tried just below its supremum -max Re eig(Am) = {supremum:.9g} (the rate of "
+        f"Am + alpha I Hurwitz; bracket {bisection_tol:g} relative), where the LMI is only "
+        "marginally feasible"
     ]
     return lo, notes
 
@@ -298,9 +313,12 @@ def lmi_certificate(
     solver : str or None, default None
         cvxpy solver name; None picks CLARABEL, then SCS.
     decay_rate : bool, default True
-        Also bisect for the decay rate (only when the stability certificate is verified).
+        Also compute the decay rate (only when the stability certificate is verified): tried just
+        below its supremum ``-max Re eig(Am)`` (see :data:`DECAY_GAPS`), one SDP solve for a
+        normal ``Am``.
     bisection_tol : float, default 1e-6
-        Relative width at which the decay-rate bisection stops.
+        Relative width (of the supremum) at which the decay-rate bracket stops narrowing when
+        the nearest candidate does not verify.
 
     Returns
     -------
