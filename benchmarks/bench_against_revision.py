@@ -23,6 +23,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent.parent
@@ -47,6 +49,41 @@ for line in sys.stdin:
         times.append(time.perf_counter() - t0)
     print(json.dumps(statistics.median(times)), flush=True)
 """
+
+
+@contextmanager
+def revision_tree(base: str, work: Path) -> Iterator[Path]:
+    """A clean, detached git worktree of ``base`` under ``work``, removed afterwards."""
+    tree = work / "base"
+    subprocess.run(
+        ["git", "worktree", "add", "-q", "--detach", str(tree), base], cwd=HERE, check=True
+    )
+    try:
+        yield tree
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=HERE)
+
+
+def load_average() -> float:
+    """The machine's one-minute load average (NaN where the platform has none)."""
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+
+TABLE_HEADER = (
+    "| {what} | old median | new median | new/old, median of rounds | min-max |\n"
+    "|---|---|---|---|---|"
+)
+
+
+def table_row(label: str, rows: dict[str, list[float]], *, scale: float, unit: str) -> str:
+    """One Markdown row: the medians of ``rows["old"]`` and ``rows["new"]`` (times ``scale``, in
+    ``unit``) and the median and range of the per-round ``rows["ratio"]``."""
+    ratios = rows["ratio"]
+    return (
+        f"| {label} | {statistics.median(rows['old']) * scale:.3f} {unit} "
+        f"| {statistics.median(rows['new']) * scale:.3f} {unit} "
+        f"| {statistics.median(ratios):.3f} | {min(ratios):.3f}-{max(ratios):.3f} |"
+    )
 
 
 def _worker(tree: Path, cache: Path) -> subprocess.Popen[str]:
@@ -80,13 +117,7 @@ def main() -> int:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench-revision-") as tmp:
         work = Path(tmp)
-        old_tree = work / "base"
-        subprocess.run(
-            ["git", "worktree", "add", "-q", "--detach", str(old_tree), args.base],
-            cwd=HERE,
-            check=True,
-        )
-        try:
+        with revision_tree(args.base, work) as old_tree:
             old = _worker(old_tree, work / "cache-old")
             new = _worker(HERE, work / "cache-new")
             results: dict[str, dict[str, list[float]]] = {}
@@ -103,19 +134,11 @@ def main() -> int:
                 assert process.stdin is not None
                 process.stdin.close()
                 process.wait(timeout=30)
-        finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(old_tree)], cwd=HERE)
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    load = load_average()
     print(f"base {args.base}, {args.rounds} rounds x {args.runs} warm runs, load {load:.2f}")
-    print("| call | old median | new median | new/old, median of rounds | min-max |")
-    print("|---|---|---|---|---|")
+    print(TABLE_HEADER.format(what="call"))
     for name, rows in results.items():
-        ratios = rows["ratio"]
-        print(
-            f"| `{name}` | {statistics.median(rows['old']) * 1e3:.3f} ms "
-            f"| {statistics.median(rows['new']) * 1e3:.3f} ms "
-            f"| {statistics.median(ratios):.3f} | {min(ratios):.3f}-{max(ratios):.3f} |"
-        )
+        print(table_row(f"`{name}`", rows, scale=1e3, unit="ms"))
     return 0
 
 
