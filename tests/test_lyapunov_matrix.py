@@ -107,3 +107,17 @@ def test_the_simulate_path_does_not_import_control() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_the_lyapunov_certificate_does_not_import_control() -> None:
+    """Its cross-check is numpy's: python-control (over a second to import) is not loaded."""
+    import subprocess
+
+    code = (
+        "import sys, mrac_analysis as ma\n"
+        "from mrac_analysis.certificates import lyapunov_certificate\n"
+        "assert lyapunov_certificate(ma.load_scenario()).verified\n"
+        "print('control' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
