@@ -96,28 +96,26 @@ def test_a_singular_lyapunov_operator_is_not_verified() -> None:
     assert any("the vectorised solve's P differs from this P by inf" in n for n in cert.notes)
 
 
-def test_the_simulate_path_does_not_import_control() -> None:
+def _loads_control(code: str) -> bool:
+    """Whether a fresh interpreter running ``code`` (after ``import mrac_analysis as ma``) ends
+    with python-control imported."""
     import subprocess
 
-    code = (
-        "import sys, mrac_analysis as ma\n"
+    script = f"import sys, mrac_analysis as ma\n{code}\nprint('control' in sys.modules)\n"
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    return out.stdout.strip() == "True"
+
+
+def test_the_simulate_path_does_not_import_control() -> None:
+    assert not _loads_control(
         "from mrac_analysis.simulation.kernels import kernel_lyapunov_matrix\n"
-        "kernel_lyapunov_matrix(ma.load_scenario())\n"
-        "print('control' in sys.modules)\n"
+        "kernel_lyapunov_matrix(ma.load_scenario())"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
 
 
 def test_the_lyapunov_certificate_does_not_import_control() -> None:
     """Its cross-check is numpy's: python-control (over a second to import) is not loaded."""
-    import subprocess
-
-    code = (
-        "import sys, mrac_analysis as ma\n"
+    assert not _loads_control(
         "from mrac_analysis.certificates import lyapunov_certificate\n"
-        "assert lyapunov_certificate(ma.load_scenario()).verified\n"
-        "print('control' in sys.modules)\n"
+        "assert lyapunov_certificate(ma.load_scenario()).verified"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
