@@ -9,12 +9,15 @@ from __future__ import annotations
 import math
 import unicodedata
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._typing import Float1D, Float2D
 from .exceptions import ScenarioError
+
+if TYPE_CHECKING:
+    from .design import SimulationSettings
 
 __all__ = [
     "as_matrix",
@@ -29,6 +32,7 @@ __all__ = [
     "required",
     "string",
     "unprintable_character",
+    "validate_pe_window",
 ]
 
 _UNPRINTABLE_CATEGORIES = frozenset({"Cc", "Cf", "Cs", "Zl", "Zp"})
@@ -221,3 +225,32 @@ def expression_text(value: Any, *, key: str) -> str:
     if isinstance(value, (int, float)):
         return repr(as_number(value, key=key))
     return string(value, key=key)
+
+
+def validate_pe_window(
+    value: Any, *, key: str, simulation: SimulationSettings | None = None
+) -> float | None:
+    """``None`` (scan window lengths automatically) or a window length in seconds.
+
+    The length is a finite number > 0; given the ``simulation`` settings, it must also lie
+    between one recorded step (``dt * record_every``) and the horizon ``t_final``: a longer
+    window holds no complete window, a shorter one at most one sample.
+    """
+    if value is None:
+        return None
+    window = as_number(value, key=key, positive=True)
+    if simulation is not None:
+        horizon = simulation.t_final
+        step = min(simulation.dt * simulation.record_every, horizon)
+        valid = f"give a window length in [{step:g}, {horizon:g}] s"
+        if window > horizon:
+            raise ScenarioError(
+                f"{key}: {window:g} s is longer than the horizon simulation.t_final = "
+                f"{horizon:g} s; {valid}"
+            )
+        if window < step:
+            raise ScenarioError(
+                f"{key}: {window:g} s is shorter than one recorded step (simulation.dt * "
+                f"record_every = {step:g} s); {valid}"
+            )
+    return window

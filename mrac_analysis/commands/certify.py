@@ -48,8 +48,8 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 
 def run(args: argparse.Namespace) -> int:
     from ..certificates import certify
-    from ..experiments.config import validate_pe_window
     from ..scenario import load_scenario
+    from ..validation import validate_pe_window
 
     design = load_scenario(args.scenario)
     validate_pe_window(args.pe_window, key="--pe-window", simulation=design.simulation)

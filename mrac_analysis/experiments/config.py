@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..exceptions import ScenarioError
 from ..schema import check_keys, suggestion, unknown_key_error
-from ..validation import as_number, describe, quote
+from ..validation import as_number, describe, quote, validate_pe_window
 from .registry import ExperimentsConfig, registered_studies, study_names
 
 if TYPE_CHECKING:
@@ -52,35 +52,6 @@ __all__ = [
     "select_experiments",
     "validate_pe_window",
 ]
-
-
-def validate_pe_window(
-    value: Any, *, key: str, simulation: SimulationSettings | None = None
-) -> float | None:
-    """``None`` (scan window lengths automatically) or a window length in seconds.
-
-    The length is a finite number > 0; given the ``simulation`` settings, it must also lie
-    between one recorded step (``dt * record_every``) and the horizon ``t_final``: a longer
-    window holds no complete window, a shorter one at most one sample.
-    """
-    if value is None:
-        return None
-    window = as_number(value, key=key, positive=True)
-    if simulation is not None:
-        horizon = simulation.t_final
-        step = min(simulation.dt * simulation.record_every, horizon)
-        valid = f"give a window length in [{step:g}, {horizon:g}] s"
-        if window > horizon:
-            raise ScenarioError(
-                f"{key}: {window:g} s is longer than the horizon simulation.t_final = "
-                f"{horizon:g} s; {valid}"
-            )
-        if window < step:
-            raise ScenarioError(
-                f"{key}: {window:g} s is shorter than one recorded step (simulation.dt * "
-                f"record_every = {step:g} s); {valid}"
-            )
-    return window
 
 
 def step_sizes(value: Any, *, key: str, **_: Any) -> tuple[float, ...]:
