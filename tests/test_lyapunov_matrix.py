@@ -65,6 +65,15 @@ def test_a_disagreeing_cross_check_fails_the_certificate(monkeypatch) -> None:
     assert lyapunov_certificate(LESSON_AM, np.eye(2)).verified
 
 
+def test_a_disagreeing_control_lyap_fails_the_certificate(monkeypatch) -> None:
+    import control
+
+    monkeypatch.setattr(control, "lyap", lambda A, Q: lyapunov_matrix(A.T, Q) * (1 + 1e-6))
+    cert = lyapunov_certificate(LESSON_AM, np.eye(2))
+    assert not cert.verified
+    assert any("control.lyap's P differs" in note for note in cert.notes)
+
+
 @pytest.mark.parametrize("seed", range(5))
 def test_the_vectorised_cross_check_is_an_independent_solver(seed: int) -> None:
     """The cross-check (LU on the n(n+1)/2 upper-triangle equations) against python-control and
@@ -113,9 +122,9 @@ def test_the_simulate_path_does_not_import_control() -> None:
     )
 
 
-def test_the_lyapunov_certificate_does_not_import_control() -> None:
-    """Its cross-check is numpy's: python-control (over a second to import) is not loaded."""
-    assert not _loads_control(
+def test_the_lyapunov_certificate_cross_checks_with_python_control() -> None:
+    """The design card's lyap: the certificate calls python-control (it is imported)."""
+    assert _loads_control(
         "from mrac_analysis.certificates import lyapunov_certificate\n"
         "assert lyapunov_certificate(ma.load_scenario()).verified"
     )

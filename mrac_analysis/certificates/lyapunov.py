@@ -2,10 +2,11 @@
 
 ``P`` is the one the simulation uses, :func:`mrac_analysis.lyapunov_equation.lyapunov_matrix`
 (scipy's Bartels-Stewart solver), and is checked here by its residual, symmetry and eigenvalues,
-and against an independent solve of the same equation: the ``n (n + 1) / 2`` linear equations
-of the upper triangle by LU in numpy (:func:`vectorised_lyapunov`). ``control.lyap`` is not the
-cross-check: without slycot it calls the very scipy routine that produced ``P``, on the same
-input, so it could never disagree (and its import costs more than a second). When ``Am`` and
+and against two other solves of the same equation: python-control's ``control.lyap(Am.T, Q)``
+(the design card's ``lyap``; SLICOT's SB03MD when slycot is installed, else the same scipy
+routine that produced ``P``, so without slycot it checks the call, not the algorithm) and an
+independent algorithm, the ``n (n + 1) / 2`` linear equations of the upper triangle by LU in
+numpy (:func:`vectorised_lyapunov`), which can disagree whatever is installed. When ``Am`` and
 ``Q`` are rational the exact rational ``P`` is also solved in exact arithmetic and checked to
 satisfy the equation exactly.
 """
@@ -194,7 +195,7 @@ def lyapunov_certificate(
     Am: ArrayLike, Q: ArrayLike, *, notes: tuple[str, ...] = (), exact: bool = True
 ) -> LyapunovCertificate:
     """Solve ``Am^T P + P Am = -Q`` as the simulation does (:func:`lyapunov_matrix`) and verify
-    it, with the independent :func:`vectorised_lyapunov` as a cross-check.
+    it, with ``control.lyap`` and the independent :func:`vectorised_lyapunov` as cross-checks.
 
     Parameters
     ----------
@@ -287,7 +288,8 @@ def lyapunov_certificate(
             f"P is ill-conditioned (cond {condition:.2e}); its smallest eigenvalue "
             "is near numerical resolution"
         )
-    # The cross-check: another algorithm (LU on the vectorised equation) must find the same P.
+    # The cross-checks: another algorithm (LU on the vectorised equation) and python-control's
+    # lyap must find the same P.
     try:
         disagreement = float(np.abs(vectorised_lyapunov(A, Qm) - P).max())
     except np.linalg.LinAlgError:  # two eigenvalues of Am sum to zero: no unique P
@@ -295,6 +297,17 @@ def lyapunov_certificate(
     agrees = disagreement <= 1e-9 * max(norm_p, 1.0)
     if not agrees:
         all_notes.append(f"the vectorised solve's P differs from this P by {disagreement:.2e}")
+    import control  # lazy: about a second to import
+
+    try:
+        P_control = np.asarray(control.lyap(A.T, Qm), dtype=float)
+        control_gap = float(np.abs(0.5 * (P_control + P_control.T) - P).max())
+    except Exception as exc:  # control and scipy raise several types (ValueError, LinAlgError)
+        control_gap = math.inf
+        all_notes.append(f"control.lyap failed: {exc}")
+    if not control_gap <= 1e-9 * max(norm_p, 1.0):
+        agrees = False
+        all_notes.append(f"control.lyap's P differs from this P by {control_gap:.2e}")
     verified = (
         hurwitz
         and stability_margin > eig_resolution
@@ -314,11 +327,13 @@ def lyapunov_certificate(
             verified = False
     return LyapunovCertificate(
         verified=bool(verified),
-        checked="Am^T P + P Am + Q = 0 with P = P^T > 0 (re-checked in numpy, an independent "
-        "vectorised solve agrees" + (", exact rational solve" if P_exact is not None else "") + ")",
+        checked="Am^T P + P Am + Q = 0 with P = P^T > 0 (re-checked in numpy, control.lyap and "
+        "an independent vectorised solve agree"
+        + (", exact rational solve" if P_exact is not None else "")
+        + ")",
         margin=margin,
-        method="lyapunov_matrix(Am, Q) (scipy), cross-checked by LU on the vectorised equation "
-        "(numpy)",
+        method="lyapunov_matrix(Am, Q) (scipy), cross-checked with control.lyap(Am.T, Q) and by "
+        "LU on the vectorised equation (numpy)",
         notes=tuple(all_notes),
         P=P,
         P_exact=P_exact,
