@@ -36,7 +36,10 @@ from .validation import unprintable_character
 __all__ = [
     "check_output_file",
     "directory_for_name",
+    "open_output_stream",
+    "publish_file",
     "read_bounded",
+    "replaced_file",
     "text_or_file",
     "write_bytes_atomically",
     "write_text_atomically",
@@ -187,13 +190,17 @@ def _write_all(fd: int, data: bytes) -> None:
         view = view[written:]
 
 
+def _flush_standard_streams(descriptor: int) -> None:
+    """What Python holds in its own buffers for stdout or stderr comes first."""
+    if descriptor in (1, 2):
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(AttributeError, OSError, ValueError):
+                stream.flush()
+
+
 def _write_through(target: _Target, data: bytes) -> None:
     if target.kind == "descriptor":
-        if target.descriptor in (1, 2):
-            # What Python holds in its own buffers for the stream comes first.
-            for stream in (sys.stdout, sys.stderr):
-                with contextlib.suppress(AttributeError, OSError, ValueError):
-                    stream.flush()
+        _flush_standard_streams(target.descriptor)
         _write_all(target.descriptor, data)
         return
     fd = _open_for_writing(target)
@@ -238,19 +245,24 @@ def _fsync_directory(directory: str) -> None:
             os.close(fd)
 
 
+def _adopt_mode(fd: int, info: os.stat_result | None) -> None:
+    """The permission bits (owner, group where allowed) of the replaced file, or ``open()``'s."""
+    if info is None:
+        mode = _default_mode()
+    else:
+        mode = stat.S_IMODE(info.st_mode) & 0o777
+        owner = (info.st_uid, info.st_gid)
+        if hasattr(os, "fchown") and owner != (os.getuid(), os.getgid()):
+            with contextlib.suppress(OSError):  # only root may give a file away
+                os.fchown(fd, *owner)
+    os.fchmod(fd, mode)
+
+
 def _replace(target: _Target, data: bytes) -> None:
     directory = os.path.dirname(target.path) or "."
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=TEMPORARY_PREFIX, suffix="")
     try:
-        if target.info is None:
-            mode = _default_mode()
-        else:
-            mode = stat.S_IMODE(target.info.st_mode) & 0o777
-            owner = (target.info.st_uid, target.info.st_gid)
-            if hasattr(os, "fchown") and owner != (os.getuid(), os.getgid()):
-                with contextlib.suppress(OSError):  # only root may give a file away
-                    os.fchown(fd, *owner)
-        os.fchmod(fd, mode)
+        _adopt_mode(fd, target.info)
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()
@@ -293,6 +305,57 @@ def write_bytes_atomically(path: str | os.PathLike[str], data: bytes) -> None:
         if exc.errno is None:
             raise
         raise _named(exc, text, target.path) from exc
+
+
+def replaced_file(path: str | os.PathLike[str]) -> str | None:
+    """The file a write to ``path`` replaces by renaming (``path``, or where its links lead),
+    or None when ``path`` is written in place (device, named pipe, socket, ``/dev/stdout``):
+    :func:`write_bytes_atomically`'s rules for a streaming writer; its ``OSError`` likewise."""
+    text = os.fspath(path)
+    _check_path(text)
+    try:
+        target = _resolve(text)
+    except OSError as exc:  # a lookup's error always has its errno
+        raise _named(exc, text, text) from exc
+    return target.path if target.kind in ("new", "regular") else None
+
+
+def open_output_stream(path: str | os.PathLike[str]) -> tuple[int, bool]:
+    """Open what :func:`replaced_file` says is written in place: ``(descriptor, close_it)``,
+    ``close_it`` False for this process's own descriptor (``/dev/stdout``, ``/dev/fd/N``)."""
+    text = os.fspath(path)
+    target = _Target(text, "new")
+    try:
+        target = _resolve(text)
+        if target.kind == "descriptor":
+            _flush_standard_streams(target.descriptor)
+            return target.descriptor, False
+        return _open_for_writing(target), True
+    except OSError as exc:
+        if exc.errno is None:
+            raise
+        raise _named(exc, text, target.path) from exc
+
+
+def publish_file(written: str | os.PathLike[str], path: str | os.PathLike[str]) -> None:
+    """Rename the finished ``written`` (beside the file ``path`` leads to) over it as
+    :func:`write_bytes_atomically` replaces: permission bits kept, fsync, rename, fsync."""
+    text = os.fspath(path)
+    target = _Target(text, "new")
+    try:
+        target = _resolve(text)
+        fd = os.open(written, os.O_RDONLY)
+        try:
+            _adopt_mode(fd, target.info)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(written, target.path)
+    except OSError as exc:
+        if exc.errno is None:
+            raise
+        raise _named(exc, text, target.path) from exc
+    _fsync_directory(os.path.dirname(target.path) or ".")
 
 
 def write_text_atomically(path: str | os.PathLike[str], text: str) -> None:

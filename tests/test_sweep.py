@@ -272,7 +272,7 @@ def test_csv_output_is_atomic(short, tmp_path, monkeypatch):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("mrac_analysis.sweep.execute_local", interrupted)
+    monkeypatch.setattr("mrac_analysis.sweep.runner.execute_local", interrupted)
     with pytest.raises(KeyboardInterrupt):
         sweep(short, grid={"adaptation.gamma": [3.0]}, jobs=1, out=tmp_path / "new.csv")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["runs.csv"]

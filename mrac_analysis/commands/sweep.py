@@ -11,7 +11,7 @@ from . import add_command, add_out_argument, check_output_file, number_argument,
 MAX_TIMEOUT_S = 86_400.0
 """Longest wait for a Dask scheduler (``--timeout``): one day."""
 
-_SWEEP_FLAGS = ("runs", "seed", "jobs", "scheduler", "chunk_size", "timeout")
+_SWEEP_FLAGS = ("runs", "seed", "jobs", "scheduler", "chunk_size", "timeout", "resume")
 """The flags that are keyword arguments of :func:`mrac_analysis.sweep.sweep` of the same name."""
 
 
@@ -79,7 +79,17 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         metavar="SECONDS",
         help="seconds to wait for the scheduler, > 0 and at most a day (default 5)",
     )
-    add_out_argument(p, "CSV file to write (atomically); default stdout")
+    add_out_argument(
+        p,
+        "CSV file to write, each chunk's rows as it finishes, to FILE.partial renamed over FILE "
+        "at the end; default stdout",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the interrupted sweep left in FILE.partial (the same scenario and "
+        "arguments) without running its finished chunks again; needs --out",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -138,16 +148,25 @@ def run(args: argparse.Namespace) -> int:
     design = load_scenario(args.scenario)
     # The flags the sweep takes as they are: checked here to name the flags, then passed on.
     options = {name: getattr(args, name) for name in _SWEEP_FLAGS}
-    check_arguments(grid, vary, **options, names=CLI_NAMES)
+    check_arguments(grid, vary, **options, out=args.out, names=CLI_NAMES)
     progress = _Progress(not args.quiet)
     try:
-        table = sweep(design, grid=grid, vary=vary, **options, progress=progress, out=args.out)
+        # Written to a file, the rows stream there and are not kept: memory stays bounded.
+        table = sweep(
+            design,
+            grid=grid,
+            vary=vary,
+            **options,
+            progress=progress,
+            out=args.out,
+            keep_rows=args.out is None,
+        )
     except ImportError as exc:
         raise ScenarioError(str(exc)) from None
     finally:
         progress.close()
-    failed = sum(1 for row in table.rows if row["status"] != "ok")
-    summary = f"{len(table)} runs, {len(table) - failed} ok, {failed} non-finite"
+    total, ok = table.meta["runs"], table.meta["ok"]
+    summary = f"{total} runs, {ok} ok, {total - ok} non-finite"
     if args.out is None:
         sys.stdout.write(table.to_csv() or "")
         print(summary, file=sys.stderr)

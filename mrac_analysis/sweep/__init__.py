@@ -26,22 +26,13 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from .._version import __version__
 from ..design import Design
 from ..experiments.runs import METRIC_COLUMNS
 from ..experiments.table import RunTable
-from ..limits import check_sweep
-from ..simulation.codegen import load_kernel
-from ..simulation.run import batch_metrics, batch_status
 from .arguments import CLI_NAMES, PYTHON_NAMES, ArgumentNames, check_arguments
 from .distributions import Distribution, Normal, Uniform
-from .executors import (
-    ProgressCallback,
-    client,
-    default_chunk_size,
-    execute_dask,
-    execute_local,
-    run_chunk,
-)
+from .executors import ProgressCallback, run_chunk
 from .grammar import (
     MAX_INT_DIGITS,
     MAX_VALUE_DEPTH,
@@ -50,7 +41,9 @@ from .grammar import (
     parse_value,
     parse_vary,
 )
-from .plan import chunks, plan, prepare
+from .output import Progress, resumed
+from .plan import plan
+from .runner import held_runs, run_sweep
 
 __all__ = [
     "CLI_NAMES",
@@ -85,6 +78,8 @@ def sweep(
     timeout: float = 5.0,
     progress: ProgressCallback | None = None,
     out: str | Path | None = None,
+    resume: bool = False,
+    keep_rows: bool = True,
 ) -> RunTable:
     """Run ``design`` over a grid of key values and/or random draws; one row per run.
 
@@ -112,16 +107,29 @@ def sweep(
     timeout : float
         Seconds to wait for the scheduler before failing.
     progress : callable, optional
-        ``progress(done, total)``: once with ``done = 0`` when the runs are planned, then after
-        each chunk.
+        ``progress(done, total)``: once when the runs are planned and validated (``done = 0``,
+        or the runs a resumed sweep had finished), then after each chunk.
     out : path, optional
-        Write the table as CSV (atomically: an interrupted sweep leaves no partial file).
+        Write the table as CSV, each chunk's rows as it finishes, in plan order, to
+        ``out.partial``, renamed over ``out`` at the end: a failed or killed sweep leaves an
+        earlier ``out`` intact, and ``out.partial`` with its journal ``out.partial.json`` to
+        resume from. A device, named pipe or ``/dev/stdout`` is written in place.
+    resume : bool
+        Continue the sweep an earlier, interrupted call left in ``out.partial``: the finished
+        chunks are not run again, the final file is byte-identical to an uninterrupted run's.
+        The journal must describe this sweep (scenario, seed, grid, draws; else ScenarioError);
+        without a partial file the sweep starts from the beginning. Needs ``keep_rows=False``.
+    keep_rows : bool
+        Return the rows (default). ``False`` keeps only their counts (``meta["runs"]``,
+        ``meta["ok"]``), so that a sweep streamed to ``out`` holds a bounded number of runs
+        however many it has.
 
     Returns
     -------
     RunTable
         Columns: the varied keys, :data:`~mrac_analysis.experiments.METRIC_COLUMNS`, ``status``
-        (``"ok"`` or ``"non-finite at t=... (signal)"``; metrics are NaN for such rows).
+        (``"ok"`` or ``"non-finite at t=... (signal)"``; metrics are NaN for such rows); no
+        rows with ``keep_rows=False``.
 
     Raises
     ------
@@ -147,54 +155,41 @@ def sweep(
         chunk_size=chunk_size,
         timeout=timeout,
         out=out,
+        resume=resume,
+        keep_rows=keep_rows,
     )
     keys = [key for key, _ in grid_items] + [key for key, _ in vary_items]
-    labels = plan(design, grid_items, vary_items, runs, seed)
-    planned = prepare(design, labels)
-    total = len(planned)
-    # Runs that rebuild the design (e.g. a grid over simulation.dt) may have other step counts.
-    check_sweep(total, [run.inputs.n_steps for run in planned], design.simulation.limits)
-    if progress is not None:
-        progress(0, total)
-    if scheduler is not None:
-        cluster = client(scheduler, timeout)
-        try:
-            nthreads = max(1, sum(cluster.nthreads().values()))
-            batches = chunks(planned, chunk_size or default_chunk_size(total, nthreads, scheduler))
-            results = execute_dask(cluster, batches, total, progress)
-        finally:
-            cluster.close()
-    else:
-        batches = chunks(planned, chunk_size or default_chunk_size(total, threads, None))
-        results = execute_local(batches, threads, total, progress)
-
-    rows: list[dict[str, Any] | None] = [None] * total
-    for chunk, result in zip(batches, results, strict=True):
-        kernel = load_kernel(chunk.source)
-        for j, i in enumerate(chunk.rows):
-            run = planned[i]
-            row: dict[str, Any] = dict(run.labels)
-            status = batch_status(run.design, result, j)
-            if result.ok(j):
-                t_final = run.design.simulation.t_final
-                row.update(batch_metrics(kernel, chunk.batch, result, j, t_final=t_final).to_dict())
-            else:
-                row.update({c: float("nan") for c in METRIC_COLUMNS})
-            row["status"] = status
-            rows[i] = row
-    table = RunTable(
-        name="sweep",
-        columns=(*keys, *METRIC_COLUMNS, "status"),
-        rows=tuple(row for row in rows if row is not None),
-        meta={
-            "scenario": design.name,
-            "scenario_hash": design.scenario_hash,
-            "seed": seed,
-            "runs_per_point": runs,
-            "grid": {key: list(values) for key, values in grid_items},
-            "vary": {key: str(dist) for key, dist in vary_items},
-        },
+    columns = (*keys, *METRIC_COLUMNS, "status")
+    held = None if keep_rows else held_runs(chunk_size)
+    sweep_plan = plan(design, grid_items, vary_items, runs, seed, held=held)
+    meta: dict[str, Any] = {
+        "scenario": design.name,
+        "scenario_hash": design.scenario_hash,
+        "seed": seed,
+        "runs_per_point": runs,
+        "grid": {key: list(values) for key, values in grid_items},
+        "vary": {key: str(dist) for key, dist in vary_items},
+    }
+    identity = {
+        **meta,
+        "runs": sweep_plan.total,
+        "columns": list(columns),
+        "version": __version__,
+    }
+    done = resumed(out, identity) if resume and out is not None else Progress()
+    result = run_sweep(
+        design,
+        sweep_plan,
+        columns,
+        threads=threads,
+        scheduler=scheduler,
+        chunk_size=chunk_size,
+        timeout=timeout,
+        progress=progress,
+        out=out,
+        identity=identity,
+        done=done,
+        keep_rows=keep_rows,
     )
-    if out is not None:
-        table.to_csv(out)
-    return table
+    meta.update(runs=result.total, ok=result.ok)
+    return RunTable(name="sweep", columns=columns, rows=result.rows, meta=meta)

@@ -64,6 +64,8 @@ def check_arguments(
     chunk_size: int | None,
     timeout: Any,
     out: str | Path | None = None,
+    resume: bool = False,
+    keep_rows: bool = False,
     names: ArgumentNames = PYTHON_NAMES,
 ) -> tuple[int, int]:
     """Check a sweep's arguments before anything is planned; ``(runs, threads)`` with defaults.
@@ -116,6 +118,15 @@ def check_arguments(
         )
     if out is not None:
         check_output_file(out)
+    if resume and out is None:
+        raise ScenarioError(
+            f"{names('resume')}: continues the sweep written to {names('out')}; give the file"
+        )
+    if resume and keep_rows:
+        raise ScenarioError(
+            f"{names('resume')}: the finished rows are in the file, not in memory; "
+            "pass keep_rows=False"
+        )
     seen: set[str] = set()
     for key in [key for key, _ in grid] + [key for key, _ in vary]:
         if key in seen:

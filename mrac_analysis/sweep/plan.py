@@ -1,17 +1,19 @@
 """Planning a sweep: the labels of every run, drawn up front, and their validated kernel inputs,
-grouped into chunks of runs that share a kernel.
+prepared chunk by chunk so that a sweep of a million runs never holds them all.
 
-Keys that only change numbers the kernel takes as arguments are edits of the kernel inputs
+A :class:`SweepPlan` is the grid and the draws (8 bytes per run and drawn key); the labels of
+run ``i`` are computed from it on demand. A :class:`Preparer` turns labels into kernel inputs:
+keys that only change numbers the kernel takes as arguments are edits of the kernel inputs
 (:func:`~mrac_analysis.simulation.run.edited_inputs`); any other key rebuilds the design with
-:func:`~mrac_analysis.scenario.design_with`, once per distinct value.
+:func:`~mrac_analysis.scenario.design_with`, once per distinct value. A :class:`Chunk` is a
+contiguous range of runs in plan order, split into one :class:`Part` per kernel batch.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -33,7 +35,7 @@ from ..simulation.run import (
 from ..validation import printable, quote
 from .distributions import Distribution
 
-__all__ = ["Chunk", "PlannedRun", "chunks", "plan", "prepare"]
+__all__ = ["Chunk", "Part", "PlannedRun", "Preparer", "SweepPlan", "plan", "prepare"]
 
 
 @dataclass
@@ -46,73 +48,133 @@ class PlannedRun:
     inputs: KernelInputs
 
 
+@dataclass(frozen=True)
+class SweepPlan:
+    """Every run of a sweep: the grid (first key slowest) times ``runs`` draws per point.
+
+    Run ``i`` is draw ``i % runs`` of grid point ``i // runs``; :meth:`labels` computes its
+    values, so the plan keeps only the draws (``total`` floats per drawn key).
+    """
+
+    grid: tuple[tuple[str, tuple[Any, ...]], ...]
+    draws: Mapping[str, np.ndarray]
+    runs: int
+    total: int
+
+    def labels(self, i: int) -> dict[str, Any]:
+        """The varied values of run ``i`` (grid keys first, then the drawn keys)."""
+        point, _ = divmod(i, self.runs)
+        values = []
+        for _, options in reversed(self.grid):
+            point, k = divmod(point, len(options))
+            values.append(options[k])
+        row: dict[str, Any] = {
+            key: value for (key, _), value in zip(self.grid, reversed(values), strict=True)
+        }
+        for key, draws in self.draws.items():
+            row[key] = float(draws[i])
+        return row
+
+
 def plan(
     design: Design,
     grid: Sequence[tuple[str, Sequence[Any]]],
     vary: Sequence[tuple[str, Distribution]],
     runs: int,
     seed: int,
-) -> list[dict[str, Any]]:
-    """The labels of every run, after checking the sweep's size against the design's limits.
+    *,
+    held: int | None = None,
+) -> SweepPlan:
+    """The sweep's plan, after checking its size against the design's limits.
 
     The size is checked before anything is drawn or built (``--runs 1e9`` allocates nothing):
-    the number of runs times the design's steps, and the memory the planned runs keep.
+    the number of runs times the design's steps, and the memory of the planned runs held at
+    once (``held``, default all of them; a streamed sweep holds a few chunks).
     """
     total = math.prod(len(values) for _, values in grid) * runs
-    plant = design.plant
-    check_sweep(
+    check_size(
+        design,
         total,
         design.simulation.n_steps,
-        design.simulation.limits,
-        run_memory=sweep_run_bytes(plant.n_states, plant.n_parameters),
+        held=total if held is None else min(total, held),
     )
-    points = list(itertools.product(*(values for _, values in grid))) or [()]
     rng = np.random.default_rng(seed)
     draws = {key: dist.sample(rng, total) for key, dist in vary}
-    labels = []
-    for g, point in enumerate(points):
-        for j in range(runs):
-            row: dict[str, Any] = {key: value for (key, _), value in zip(grid, point, strict=True)}
-            for key, _ in vary:
-                row[key] = float(draws[key][g * runs + j])
-            labels.append(row)
-    return labels
+    return SweepPlan(
+        grid=tuple((key, tuple(values)) for key, values in grid),
+        draws=draws,
+        runs=runs,
+        total=total,
+    )
+
+
+def check_size(design: Design, total: int, steps: int | Sequence[int], *, held: int) -> None:
+    """Refuse a sweep beyond the limits: the steps of all ``total`` runs, and the memory of the
+    ``held`` planned runs kept at once (all of them when the table is returned)."""
+    limits = design.simulation.limits
+    if held == total:
+        plant = design.plant
+        check_sweep(
+            total, steps, limits, run_memory=sweep_run_bytes(plant.n_states, plant.n_parameters)
+        )
+        return
+    check_sweep(total, steps, replace(limits, max_memory_gib=math.inf))
+    plant = design.plant
+    check_sweep(held, 0, limits, run_memory=sweep_run_bytes(plant.n_states, plant.n_parameters))
 
 
 def _describe_labels(labels: Mapping[str, Any]) -> str:
     return ", ".join(f"{printable(k, limit=80)} = {quote(v)}" for k, v in labels.items())
 
 
-def prepare(design: Design, labels: list[dict[str, Any]]) -> list[PlannedRun]:
-    """Kernel inputs of every run, validated before anything runs.
+class Preparer:
+    """Kernel inputs of planned runs, validated, one run at a time.
 
-    Keys the kernel takes as arguments (and law options) are edits of the inputs; the other,
-    structural keys rebuild the design once per distinct combination of their values.
+    Keys the kernel takes as arguments (and law options) are edits of the inputs, decided once
+    from the first run's labels; the other, structural keys rebuild the design once per
+    distinct combination of their values (kept for the whole sweep).
     """
-    base_inputs = kernel_inputs(design)
-    keys = list(labels[0]) if labels else []
-    edits = {key for key in keys if _is_edit(design, key, labels[0], base_inputs)}
-    rebuilt: dict[str, tuple[Design, KernelInputs]] = {}
-    planned = []
-    for i, row in enumerate(labels):
+
+    def __init__(self, design: Design, first: Mapping[str, Any]) -> None:
+        self.design = design
+        self.base_inputs = kernel_inputs(design)
+        self.edits = {key for key in first if _is_edit(design, key, first, self.base_inputs)}
+        self._rebuilt: dict[str, tuple[Design, KernelInputs]] = {}
+
+    def run(self, i: int, row: dict[str, Any]) -> PlannedRun:
+        """Run ``i`` with labels ``row``; a ScenarioError names the run and its values."""
+        design = self.design
         try:
-            structural = {k: v for k, v in row.items() if k not in edits}
-            edit = expand_indexed(design.document, {k: v for k, v in row.items() if k in edits})
-            run_design, base = design, base_inputs
+            structural = {k: v for k, v in row.items() if k not in self.edits}
+            edit = expand_indexed(
+                design.document, {k: v for k, v in row.items() if k in self.edits}
+            )
+            run_design, base = design, self.base_inputs
             if structural:
                 token = repr(sorted(structural.items()))
-                if token not in rebuilt:
+                if token not in self._rebuilt:
                     built = design_with(design, expand_indexed(design.document, row))
-                    rebuilt[token] = (built, kernel_inputs(built))
-                run_design, base = rebuilt[token]
+                    self._rebuilt[token] = (built, kernel_inputs(built))
+                run_design, base = self._rebuilt[token]
             inputs = edited_inputs(run_design, edit, base) if edit else base
             if inputs is None:
                 run_design = design_with(design, expand_indexed(design.document, row))
                 inputs = kernel_inputs(run_design)
         except ScenarioError as exc:
             raise ScenarioError(f"run {i} ({_describe_labels(row)}): {exc}") from None
-        planned.append(PlannedRun(row, kernel_source_for(run_design), run_design, inputs))
-    return planned
+        return PlannedRun(row, kernel_source_for(run_design), run_design, inputs)
+
+    def chunk(self, sweep_plan: SweepPlan, start: int, stop: int) -> Chunk:
+        """Runs ``start:stop`` of the plan, prepared and grouped into kernel batches."""
+        return Chunk.of(start, [self.run(i, sweep_plan.labels(i)) for i in range(start, stop)])
+
+
+def prepare(design: Design, labels: list[dict[str, Any]]) -> list[PlannedRun]:
+    """Kernel inputs of every run of ``labels``, validated before anything runs."""
+    if not labels:
+        return []
+    preparer = Preparer(design, labels[0])
+    return [preparer.run(i, row) for i, row in enumerate(labels)]
 
 
 def _is_edit(design: Design, key: str, row: Mapping[str, Any], base: KernelInputs) -> bool:
@@ -136,30 +198,50 @@ def _is_edit(design: Design, key: str, row: Mapping[str, Any], base: KernelInput
 
 
 @dataclass(frozen=True)
-class Chunk:
+class Part:
+    """Runs of a chunk that share a kernel: ``members`` are their positions in the chunk."""
+
     source: KernelSource
     batch: BatchInputs
-    rows: tuple[int, ...]
+    members: tuple[int, ...]
 
 
-def chunks(planned: Sequence[PlannedRun], chunk_size: int) -> list[Chunk]:
-    groups: dict[tuple[Any, ...], list[int]] = {}
-    noise_keys: dict[int, bytes] = {}
-    for i, run in enumerate(planned):
-        noise = run.inputs.noise
-        if run.inputs.has_noise and id(noise) not in noise_keys:
-            noise_keys[id(noise)] = noise.tobytes()
-        key = (
-            run.source.digest,
-            BatchInputs.group_key(run.inputs),
-            noise_keys.get(id(noise), b"") if run.inputs.has_noise else b"",
+@dataclass(frozen=True)
+class Chunk:
+    """Runs ``start .. start + len(runs) - 1`` of the plan, in plan order, and their batches."""
+
+    start: int
+    runs: tuple[PlannedRun, ...]
+    parts: tuple[Part, ...]
+
+    @classmethod
+    def of(cls, start: int, runs: Sequence[PlannedRun]) -> Chunk:
+        groups: dict[tuple[Any, ...], list[int]] = {}
+        noise_keys: dict[int, bytes] = {}
+        for j, run in enumerate(runs):
+            noise = run.inputs.noise
+            if run.inputs.has_noise and id(noise) not in noise_keys:
+                noise_keys[id(noise)] = noise.tobytes()
+            key = (
+                run.source.digest,
+                BatchInputs.group_key(run.inputs),
+                noise_keys.get(id(noise), b"") if run.inputs.has_noise else b"",
+            )
+            groups.setdefault(key, []).append(j)
+        parts = tuple(
+            Part(
+                runs[members[0]].source,
+                BatchInputs.stack([runs[j].inputs for j in members]),
+                tuple(members),
+            )
+            for members in groups.values()
         )
-        groups.setdefault(key, []).append(i)
-    chunks = []
-    for members in groups.values():
-        batch = BatchInputs.stack([planned[i].inputs for i in members])
-        source = planned[members[0]].source
-        for start in range(0, len(members), chunk_size):
-            stop = min(start + chunk_size, len(members))
-            chunks.append(Chunk(source, batch.rows(start, stop), tuple(members[start:stop])))
-    return chunks
+        return cls(start, tuple(runs), parts)
+
+    @property
+    def stop(self) -> int:
+        return self.start + len(self.runs)
+
+    @property
+    def steps(self) -> int:
+        return sum(run.inputs.n_steps for run in self.runs)
