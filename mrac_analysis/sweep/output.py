@@ -87,7 +87,7 @@ def resumed(out: str | os.PathLike[str], identity: dict[str, Any]) -> Progress:
             f"{journal}: unreadable sweep journal ({exc}); remove it to start over"
         ) from None
     expected = _normal(identity)
-    for key in expected.keys() | before.keys():
+    for key in [*expected, *(key for key in before if key not in expected)]:
         if before.get(key) != expected.get(key):
             raise ScenarioError(
                 f"{partial}: another sweep's partial file ({key} was {_short(before.get(key))}, "

@@ -12,6 +12,7 @@ contiguous range of runs in plan order, split into one :class:`Part` per kernel 
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -118,7 +119,7 @@ def check_size(design: Design, total: int, steps: int | Sequence[int], *, held: 
             total, steps, limits, run_memory=sweep_run_bytes(plant.n_states, plant.n_parameters)
         )
         return
-    check_sweep(total, steps, replace(limits, max_memory_gib=math.inf))
+    check_sweep(total, steps, replace(limits, max_memory_gib=float(sys.maxsize)))  # steps only
     plant = design.plant
     check_sweep(held, 0, limits, run_memory=sweep_run_bytes(plant.n_states, plant.n_parameters))
 
