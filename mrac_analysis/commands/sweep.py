@@ -63,7 +63,8 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "--scheduler",
         default=None,
         metavar="ADDRESS",
-        help="run on an existing Dask cluster, e.g. tcp://host:8786 (needs mrac-analysis"
+        help="run on an existing Dask cluster: its address, e.g. tcp://host:8786, or the "
+        "scheduler file (*.json) of `dask scheduler --scheduler-file` (needs mrac-analysis"
         "[distributed])",
     )
     _whole(

@@ -21,9 +21,15 @@ from ..scenario_tables import MAX_SEED
 from ..validation import quote
 from .distributions import Distribution
 
-__all__ = ["CLI_NAMES", "PYTHON_NAMES", "ArgumentNames", "check_arguments"]
+__all__ = ["CLI_NAMES", "PYTHON_NAMES", "ArgumentNames", "check_arguments", "is_scheduler_file"]
 
 _ADDRESS = re.compile(r"[a-z][a-z0-9+.-]*://[!-~]+")  # printable ASCII, no spaces
+
+
+def is_scheduler_file(scheduler: str) -> bool:
+    """Whether ``scheduler`` names a Dask scheduler file (the JSON that ``dask scheduler
+    --scheduler-file PATH`` writes on a cluster) rather than an address."""
+    return scheduler.endswith(".json") and os.path.isfile(scheduler)
 
 
 @dataclass(frozen=True)
@@ -96,7 +102,9 @@ def check_arguments(
         raise ScenarioError(
             f"{names('seed')}: expected a whole number from 0 to 2**64 - 1, got {quote(seed)}"
         )
-    if scheduler is not None and not _ADDRESS.fullmatch(scheduler):
+    if scheduler is not None and not (
+        _ADDRESS.fullmatch(scheduler) or is_scheduler_file(scheduler)
+    ):
         raise ScenarioError(
             f"{names('scheduler')}: {quote(scheduler)} is not a scheduler address such as "
             "tcp://host:8786"

@@ -18,6 +18,7 @@ from typing import Any
 from .._optional import optional_import
 from ..simulation.codegen import KernelSource, load_kernel
 from ..simulation.run import BatchInputs, BatchRun, run_batch
+from .arguments import is_scheduler_file
 from .plan import Chunk
 
 __all__ = [
@@ -82,8 +83,9 @@ def client(address: str, timeout: float) -> Any:
     distributed = optional_import(
         "distributed", feature="--scheduler", package="'mrac-analysis[distributed]'"
     )
+    where = {"scheduler_file": address} if is_scheduler_file(address) else {"address": address}
     try:
-        return distributed.Client(address, timeout=f"{timeout}s", set_as_default=False)
+        return distributed.Client(**where, timeout=f"{timeout}s", set_as_default=False)
     except Exception as exc:
         raise ConnectionError(
             f"cannot reach the Dask scheduler at {address} within {timeout:g} s: {exc}"
