@@ -15,6 +15,7 @@ nav:
   - The lesson report: report.md
   - The lesson as a notebook: lesson.ipynb
   - Performance: performance.md
+  - Large sweeps and clusters: distributed.md
   - Command line: cli.md
   - Limits and guarantees: limits.md
   - Architecture: architecture.md
