@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -291,53 +290,6 @@ def test_progress_reports_every_run(short):
         progress=lambda done, total: calls.append((done, total)),
     )
     assert calls == [(0, 10), (3, 10), (6, 10), (9, 10), (10, 10)]
-
-
-# --- Dask ------------------------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def distributed():
-    """The optional ``distributed`` package, or a skip of only the tests that need it."""
-    return pytest.importorskip("distributed")
-
-
-DASK_SWEEP = {
-    "grid": {"plant.initial_state[1]": [-0.3, 0.5]},
-    "vary": {"plant.parameters.theta1": "normal(1.2, 0.3)", "adaptation.gamma": "uniform(1, 50)"},
-    "runs": 5,
-    "seed": 3,
-}
-
-
-@pytest.fixture(scope="module")
-def local_table(short):
-    return sweep(short, **DASK_SWEEP, jobs=2)
-
-
-@pytest.mark.parametrize("processes", [False, True], ids=["threads", "processes"])
-def test_dask_results_equal_local_whatever_the_chunks(short, local_table, processes, distributed):
-    with distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=processes,
-        host="127.0.0.1",
-        protocol="tcp://",
-        dashboard_address=None,
-    ) as cluster:
-        for chunk_size in (1, 3, None):
-            table = sweep(
-                short, **DASK_SWEEP, scheduler=cluster.scheduler_address, chunk_size=chunk_size
-            )
-            assert table.to_csv() == local_table.to_csv()
-
-
-def test_unreachable_scheduler_fails_fast_naming_it(short, distributed):
-    start = time.monotonic()
-    with pytest.raises(ConnectionError, match=r"tcp://127\.0\.0\.1:9 within 1 s"):
-        sweep(short, grid={"adaptation.gamma": [1.0]}, scheduler="tcp://127.0.0.1:9", timeout=1)
-    # A hang guard, not a speed claim: the 1 s connect timeout must not turn into minutes.
-    assert time.monotonic() - start < 60
 
 
 # --- command line ----------------------------------------------------------------------------

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import time
 
 import pytest
 
@@ -108,3 +109,43 @@ def test_a_missing_scheduler_file_is_not_an_address(capsys, tmp_path):
     missing = tmp_path / "scheduler.json"
     assert main(["sweep", "--grid", "adaptation.gamma=1", "--scheduler", str(missing)]) == 2
     assert "is not a scheduler address such as tcp://host:8786" in capsys.readouterr().err
+
+
+# --- moved from test_sweep.py: results and connection errors ----------------------------------
+
+DASK_SWEEP = {
+    "grid": {"plant.initial_state[1]": [-0.3, 0.5]},
+    "vary": {"plant.parameters.theta1": "normal(1.2, 0.3)", "adaptation.gamma": "uniform(1, 50)"},
+    "runs": 5,
+    "seed": 3,
+}
+
+
+@pytest.fixture(scope="module")
+def short_2s(lesson):
+    return design_with(lesson, {"simulation.t_final": 2.0})
+
+
+@pytest.fixture(scope="module")
+def local_table(short_2s):
+    return sweep(short_2s, **DASK_SWEEP, jobs=2)
+
+
+@pytest.mark.parametrize("processes", [False, True], ids=["threads", "processes"])
+def test_dask_results_equal_local_whatever_the_chunks(
+    short_2s, local_table, processes, distributed
+):
+    with _cluster(distributed, processes) as cluster:
+        for chunk_size in (1, 3, None):
+            table = sweep(
+                short_2s, **DASK_SWEEP, scheduler=cluster.scheduler_address, chunk_size=chunk_size
+            )
+            assert table.to_csv() == local_table.to_csv()
+
+
+def test_unreachable_scheduler_fails_fast_naming_it(short_2s, distributed):
+    start = time.monotonic()
+    with pytest.raises(ConnectionError, match=r"tcp://127\.0\.0\.1:9 within 1 s"):
+        sweep(short_2s, grid={"adaptation.gamma": [1.0]}, scheduler="tcp://127.0.0.1:9", timeout=1)
+    # A hang guard, not a speed claim: the 1 s connect timeout must not turn into minutes.
+    assert time.monotonic() - start < 60
