@@ -94,12 +94,17 @@ def nominal_zoh_limit(design: Design, *, up_to: float, resolution: float = 1e-3)
         return float(np.max(np.abs(np.linalg.eigvals(closed))))
 
     # Scan geometrically (the radius is not monotone: it can dip to 0, dead-beat, then grow).
+    # One stacked expm and eigvals over the grid: scipy and LAPACK treat each matrix of a stack
+    # exactly as a single call would (the same radii to the bit), without 400 calls' overhead.
     grid = np.geomspace(up_to * 1e-3, up_to, 400)
-    unstable = [ts for ts in grid if radius(ts) >= 1.0]
-    if not unstable:
+    flows = scipy.linalg.expm(block[np.newaxis] * grid[:, np.newaxis, np.newaxis])
+    closed_loops = flows[:, :n, :n] + flows[:, :n, n:] @ kx
+    radii = np.max(np.abs(np.linalg.eigvals(closed_loops)), axis=1)
+    unstable = np.flatnonzero(radii >= 1.0)
+    if unstable.size == 0:
         return None
-    high = float(unstable[0])
-    index = int(np.searchsorted(grid, high))
+    index = int(unstable[0])
+    high = float(grid[index])
     low = float(grid[index - 1]) if index > 0 else 0.0
     while high - low > resolution * high:
         mid = 0.5 * (low + high)
