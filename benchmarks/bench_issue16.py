@@ -256,6 +256,17 @@ def markdown(rows: Sequence[Row], stages: dict[str, dict[str, list[float]]], hea
     return "\n".join(lines)
 
 
+def keep_section(path: Path, text: str) -> str:
+    """``text`` with the issue-16 section of ``path`` (if it has one) after its first paragraph:
+    what ``bench_simulation.py --write`` writes without erasing this script's section."""
+    old = path.read_text(encoding="utf-8") if path.exists() else ""
+    if BEGIN not in old or END not in old:
+        return text
+    section = BEGIN + old.partition(BEGIN)[2].partition(END)[0] + END
+    first, sep, rest = text.partition("\n## ")
+    return first.rstrip("\n") + "\n\n" + section + "\n\n" + (sep.lstrip("\n") + rest if sep else "")
+
+
 def write_section(path: Path, section: str) -> None:
     """Replace the marked section of ``path`` (or insert it after the first paragraph)."""
     text = path.read_text(encoding="utf-8") if path.exists() else "# Performance\n"

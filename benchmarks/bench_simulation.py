@@ -639,7 +639,10 @@ Output of `benchmarks/bench_simulation.py` (issue 6), run on {datetime.date.toda
   Profiling found no further waste to cut without giving up searchable text.
 """
     if args.write is not None:
-        args.write.write_text(text, encoding="utf-8")
+        # bench_issue16.py's section (between its markers) is kept where it was.
+        from bench_issue16 import keep_section  # type: ignore[import-not-found]
+
+        args.write.write_text(keep_section(args.write, text), encoding="utf-8")
     print(text)
     return 0
 
