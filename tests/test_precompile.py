@@ -104,6 +104,15 @@ def test_nothing_starts_when_everything_is_cached_or_jobs_is_zero(lesson, cache)
     assert again.digests == () and again.wait() is True
 
 
+def test_kernels_compiled_here_are_not_handed_to_workers(lesson, cache):
+    designs = _designs(lesson, 0.734)
+    sources = [kernel_source_for(d) for d in designs]
+    handle = pc.precompile(designs * 2, jobs=1, compiled_here=designs[:1])
+    assert handle.digests == (sources[1].digest,)
+    assert handle.wait() is True
+    assert pc.is_cached(sources[1]) and not pc.is_cached(sources[0])
+
+
 def test_a_failed_worker_only_means_compiling_here(lesson, cache, monkeypatch):
     design = _designs(lesson, 0.733)[0]
     python = sys.executable

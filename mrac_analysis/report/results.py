@@ -149,7 +149,7 @@ def run_experiments(
     # The kernels of the later studies compile in other processes while this one runs the
     # nominal run and the first studies (a first report needs eight kernels, ~3 s each).
     later = [d for study in studies for d in study.designs(design, config, prepared[study.name])]
-    background = precompile(later)
+    background = precompile(later, compiled_here=[design])  # the nominal run compiles here
     with background:  # a failure stops the workers; success waits for them
         step("nominal run")
         start = time.perf_counter()

@@ -185,7 +185,9 @@ def _tiny_inputs(design: Design) -> KernelInputs:
     return replace(inputs, n_steps=0, record_every=1, noise=np.ascontiguousarray(inputs.noise[:1]))
 
 
-def precompile(designs: Iterable[Design], *, jobs: int | None = None) -> Precompilation:
+def precompile(
+    designs: Iterable[Design], *, jobs: int | None = None, compiled_here: Iterable[Design] = ()
+) -> Precompilation:
     """Start compiling the kernels of ``designs`` that are not cached, on ``jobs`` processes.
 
     Parameters
@@ -195,6 +197,10 @@ def precompile(designs: Iterable[Design], *, jobs: int | None = None) -> Precomp
     jobs : int, optional
         Worker processes (default: ``$MRAC_ANALYSIS_COMPILE_JOBS``, else one per core); never
         more than there are kernels to compile. ``0`` starts none.
+    compiled_here : iterable of Design
+        Designs this process is about to compile itself (the report's nominal run): their
+        kernels are not handed to a worker, which would compile the same kernel a second time
+        on the other core, or at best load it from the cache.
 
     Returns
     -------
@@ -204,10 +210,11 @@ def precompile(designs: Iterable[Design], *, jobs: int | None = None) -> Precomp
     """
     from .run import kernel_source_for
 
+    here = {kernel_source_for(design).digest for design in compiled_here}
     pending: dict[str, tuple[KernelSource, Design]] = {}
     for design in designs:
         source = kernel_source_for(design)
-        if source.digest not in pending and not is_cached(source):
+        if source.digest not in pending and source.digest not in here and not is_cached(source):
             pending[source.digest] = (source, design)
     if jobs is None:
         jobs = _default_jobs()
