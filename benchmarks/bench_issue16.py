@@ -453,6 +453,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             "- Ratios: median of the per-round ratios (ours / C++), min–max over the rounds. "
             "Seconds: wall time of a fresh process, with its CPU time (process and children) "
             "and the C++ one-run time of the same round as the machine's speed at that moment.",
+            "- The sections after this one are `bench_simulation.py`'s (issue 6), with their own "
+            "date and load; where they time the same thing, this section is the newer.",
         ]
     )
     text = markdown(rows, stages, header)
