@@ -20,7 +20,7 @@ import sympy
 from ._typing import Float1D, Float2D
 from .exceptions import ScenarioError
 from .laws import AdaptiveLaw
-from .limits import Limits, recorded_samples
+from .limits import Limits, check_actuator, recorded_samples
 from .lyapunov_equation import lyapunov_matrix
 from .reference import IdealGains, ReferenceModel
 from .stepsize import check_reference_step
@@ -127,10 +127,27 @@ class Uncertainty:
 
 @dataclass(frozen=True)
 class Actuator:
-    """Actuator limit ``|u| <= limit`` and how the adaptive loop treats saturation."""
+    """Actuator limit ``|u| <= limit`` and how the adaptive loop treats saturation; and what
+    the controller does not know: a transport ``delay`` (seconds, a multiple of ``dt``), a
+    first-order lag ``ua_dot = bandwidth (u - ua)`` (rad/s, None: none) and an input-gain
+    factor ``gain``. The controller's ``u`` is saturated, then delayed, lagged and scaled on
+    its way to the plant (see ``simulation/_kernel_actuator.py``)."""
 
     limit: float | None = None
     mode: Literal["clip", "freeze", "hedge"] = "clip"
+    delay: float = 0.0
+    bandwidth: float | None = None
+    gain: float = 1.0
+
+    @property
+    def dynamics(self) -> bool:
+        """Whether anything sits between the saturated control and the plant (a kernel of its
+        own, ``K_ACTUATOR``; the defaults compile today's kernel)."""
+        return self.delay != 0.0 or self.bandwidth is not None or self.gain != 1.0
+
+    def delay_steps(self, dt: float) -> int:
+        """The delay in integration steps (checked to be whole when the design is built)."""
+        return round(self.delay / dt)
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,6 +244,7 @@ class Design:
                 f"simulation.method: must be 'rk4' or 'sampled', got {settings.method!r}"
             )
         check_reference_step(self.reference.Am, settings.dt, settings.t_final)
+        check_actuator(self.actuator, settings.dt, settings.t_final, settings.limits)
 
     def _freeze(self) -> None:
         """Make every array of the design (and of its plant, reference and gains) read-only."""

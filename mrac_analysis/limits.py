@@ -21,7 +21,9 @@ from .validation import as_number, describe
 
 __all__ = [
     "KEYS",
+    "RK4_LAG_LIMIT",
     "Limits",
+    "check_actuator",
     "check_certificate_dimension",
     "check_excitation",
     "check_model_size",
@@ -277,4 +279,39 @@ def check_certificate_dimension(what: str, size: int, limits: Limits) -> None:
             f"matrices, more than simulation.max_certificate_dimension = "
             f"{limits.max_certificate_dimension} (cvxpy needs minutes from about 40); raise "
             "simulation.max_certificate_dimension to wait for it"
+        )
+
+
+RK4_LAG_LIMIT = 2.785
+"""RK4 is stable for ``y' = -w y`` while ``w dt`` is below about 2.785 (its stability
+region's reach on the negative real axis): an actuator lag faster than that is refused."""
+
+
+def check_actuator(actuator: Any, dt: float, t_final: float, limits: Limits) -> None:
+    """Refuse an actuator delay that is not a whole number of steps, outlasts the run or whose
+    buffer (four RK4 stages per delayed step and input, 8 bytes each) exceeds
+    ``max_memory_gib``; and a lag RK4 cannot integrate at ``dt``."""
+    delay = float(actuator.delay)
+    steps = delay / dt
+    if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+        raise ScenarioError(
+            f"actuator.delay: {delay:g} s is not a multiple of simulation.dt = {dt:g} s "
+            f"({steps:.6g} steps); the kernel delays by whole steps"
+        )
+    if delay > t_final:
+        raise ScenarioError(
+            f"actuator.delay: {delay:g} s is longer than simulation.t_final = {t_final:g} s"
+        )
+    if 32 * round(steps) > limits.max_memory_bytes:
+        raise ScenarioError(
+            f"actuator.delay: {round(steps):,} delayed steps need a buffer of "
+            f"{32 * round(steps) / GIB:.1f} GiB per input, more than simulation.max_memory_gib "
+            f"= {limits.max_memory_gib:g}"
+        )
+    bandwidth = actuator.bandwidth
+    if bandwidth is not None and bandwidth * dt > RK4_LAG_LIMIT:
+        raise ScenarioError(
+            f"actuator.bandwidth: {bandwidth:g} rad/s times simulation.dt = {dt:g} s is "
+            f"{bandwidth * dt:.3g}, outside RK4's stability region (at most {RK4_LAG_LIMIT}); "
+            "lower dt, or leave bandwidth out for an ideal actuator"
         )

@@ -368,7 +368,19 @@ def actuator_from_table(table: dict[str, Any]) -> Actuator:
         )
     if limit is None and "mode" in table:
         raise ScenarioError("actuator.mode: needs actuator.limit")
-    return Actuator(limit=limit, mode=mode)  # type: ignore[arg-type]
+    # What the controller does not know (checked against dt when the design is built).
+    delay = as_number(table.get("delay", 0.0), key="actuator.delay", nonnegative=True)
+    bandwidth = table.get("bandwidth")
+    if bandwidth is not None:
+        bandwidth = as_number(bandwidth, key="actuator.bandwidth", positive=True)
+    gain = as_number(table["gain"], key="actuator.gain", positive=True) if "gain" in table else 1.0
+    return Actuator(
+        limit=limit,
+        mode=mode,  # type: ignore[arg-type]
+        delay=delay,
+        bandwidth=bandwidth,
+        gain=gain,
+    )
 
 
 def normalised_document(

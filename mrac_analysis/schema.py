@@ -64,7 +64,7 @@ TABLES: dict[str, tuple[str, ...]] = {
     ),
     "simulation": ("dt", "t_final", "method", "sample_period", "record_every", *LIMIT_KEYS),
     "uncertainty": ("matched", "unmatched", "noise"),
-    "actuator": ("limit", "mode"),
+    "actuator": ("limit", "mode", "delay", "bandwidth", "gain"),
 }
 """The keys of each scenario table (``""``: the top level). ``[adaptation]`` also takes the law
 options (:func:`table_keys`); the ``[experiments]`` tables are the experiments' own schema."""

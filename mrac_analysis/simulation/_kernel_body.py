@@ -27,13 +27,14 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
     at the last finite sample before it). Metrics are accumulated at every step (not only
     recorded ones), so a decimated record loses no peak.
 
-    ``method``, ``saturation`` and ``has_noise`` must match the structure compiled into this
-    kernel (``K_SAMPLED``, ``K_SAT_MODE``, ``K_HAS_NOISE``); they are checked, not used.
+    ``method``, ``saturation``, ``has_noise``, ``actuator_dynamics`` must match the structure
+    compiled in (``K_SAMPLED``, ``K_SAT_MODE``, ``K_HAS_NOISE``, ``K_ACTUATOR``): checked only.
     """
     if (
         (method == METHOD_SAMPLED) != K_SAMPLED
         or saturation != K_SAT_MODE
         or has_noise != K_HAS_NOISE
+        or actuator_dynamics != K_ACTUATOR
     ):
         raise ValueError("kernel inputs do not match the structure this kernel was compiled for")
     n = N_STATES
@@ -70,6 +71,9 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
     iv = np.zeros((N_IV, N_INPUTS))
     if N_INPUTS > 1:
         work = (xmeas, calls, meas_calls, phi, e, x_seen, e_k, phi_k, theta_hat, thdot, state, filt)
+    if K_ACTUATOR:  # saturation -> delay -> lag -> gain -> plant: _kernel_actuator.py
+        act = np.zeros((ACT_ROWS + 4 * delay_steps, N_INPUTS))
+        act_args = (dt, delay_steps, bandwidth, input_gain)
     # The command is reused when its time repeats bitwise (RK4 evaluates the midpoint twice,
     # and a step's end is often exactly the next step's start).
     t_memo = np.nan
@@ -303,10 +307,12 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                         if ucmd_stage > limit
                         else (-limit if ucmd_stage < -limit else ucmd_stage)
                     )
+            if K_ACTUATOR:
+                u_plant = actuator_stage(act, act_args, s, k, u_stage, iv)
             if N_INPUTS == 1:
-                plant_rhs(ztmp, u_stage, theta, ts_stage, calls, kd)
+                plant_rhs(ztmp, u_plant if K_ACTUATOR else u_stage, theta, ts_stage, calls, kd)
             else:
-                plant_rhs(ztmp, iv[IN_US], theta, ts_stage, calls, kd)
+                plant_rhs(ztmp, act[ACT_U] if K_ACTUATOR else iv[IN_US], theta, ts_stage, calls, kd)
             for i in range(n):
                 if N_INPUTS == 1:
                     model = bm[i] * r_stage

@@ -56,10 +56,16 @@ __all__ = [
     "model_source",
 ]
 
-# The kernel's fixed text: the closed loop, then the batch and sample entry points.
+# The kernel's fixed text: the controller, the actuator's path, the closed loop, then the batch
+# and sample entry points.
 _BODY = tuple(
     Path(__file__).with_name(name)
-    for name in ("_kernel_control.py", "_kernel_body.py", "_kernel_entries.py")
+    for name in (
+        "_kernel_control.py",
+        "_kernel_actuator.py",
+        "_kernel_body.py",
+        "_kernel_entries.py",
+    )
 )
 _LOADED: dict[str, ModuleType] = {}
 _LOCK = threading.Lock()
@@ -99,11 +105,15 @@ class KernelStructure:
         Actuator mode: 0 clip, 1 freeze, 2 hedge (:data:`~.signature.SATURATION`).
     has_noise : bool
         Measurement noise is added to the state the controller sees.
+    actuator : bool
+        The actuator's delay, lag and input gain (``[actuator] delay / bandwidth / gain``) sit
+        between the saturated control and the plant; their values are kernel arguments.
     """
 
     sampled: bool = False
     saturation: int = 0
     has_noise: bool = False
+    actuator: bool = False
 
     def lines(self) -> list[str]:
         return [
@@ -111,6 +121,7 @@ class KernelStructure:
             f"K_SAMPLED = {bool(self.sampled)!r}",
             f"K_SAT_MODE = {int(self.saturation)!r}",
             f"K_HAS_NOISE = {bool(self.has_noise)!r}",
+            f"K_ACTUATOR = {bool(self.actuator)!r}",
         ]
 
 

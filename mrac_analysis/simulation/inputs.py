@@ -75,6 +75,10 @@ class KernelInputs:
     has_noise: bool
     jump_steps: Float1D
     jump_shift: float
+    actuator_dynamics: bool
+    delay_steps: int
+    bandwidth: float
+    input_gain: float
     law: str
     ideal: Float1D
 
@@ -113,6 +117,10 @@ class BatchInputs:
     has_noise: bool
     jump_steps: Float1D
     jump_shift: float
+    actuator_dynamics: bool
+    delay_steps: int
+    bandwidth: float
+    input_gain: float
     law: str
     ideal: Float2D
 
@@ -186,13 +194,17 @@ def _inputs_structure(inputs: KernelInputs | BatchInputs) -> KernelStructure:
         sampled=inputs.method == METHODS["sampled"],
         saturation=int(inputs.saturation),
         has_noise=bool(inputs.has_noise),
+        actuator=bool(inputs.actuator_dynamics),
     )
 
 
 def check_structure(kernel: ModuleType, inputs: KernelInputs | BatchInputs) -> None:
     """Raise ValueError unless ``inputs`` have the structure compiled into ``kernel``."""
     compiled = KernelStructure(
-        sampled=kernel.K_SAMPLED, saturation=kernel.K_SAT_MODE, has_noise=kernel.K_HAS_NOISE
+        sampled=kernel.K_SAMPLED,
+        saturation=kernel.K_SAT_MODE,
+        has_noise=kernel.K_HAS_NOISE,
+        actuator=kernel.K_ACTUATOR,
     )
     given = _inputs_structure(inputs)
     if given != compiled:
@@ -370,6 +382,7 @@ def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInpu
     z0 = np.concatenate(parts).astype(np.float64)
     P = kernel_lyapunov_matrix(design)
     jumps, shift = grid_jumps(design)
+    actuator = design.actuator
     return KernelInputs(
         dt=float(settings.dt),
         n_steps=int(settings.n_steps),
@@ -395,6 +408,10 @@ def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInpu
         has_noise=has_noise,
         jump_steps=jumps,
         jump_shift=shift,
+        actuator_dynamics=actuator.dynamics,
+        delay_steps=actuator.delay_steps(settings.dt),
+        bandwidth=float(np.inf if actuator.bandwidth is None else actuator.bandwidth),
+        input_gain=float(actuator.gain),
         law=design.law.name,
         ideal=own_array(plant.theta if theta is None else theta),
     )

@@ -110,6 +110,12 @@ KERNEL_ARGS: tuple[KernelArg, ...] = (
     KernelArg("has_noise", "flag"),
     KernelArg("jump_steps", "array", ("jumps",)),
     KernelArg("jump_shift", "real", positive=True),
+    # The actuator between the saturated control and the plant (K_ACTUATOR, _kernel_actuator.py):
+    # a transport delay of whole steps, a first-order lag (inf: none), an input-gain factor.
+    KernelArg("actuator_dynamics", "flag"),
+    KernelArg("delay_steps", "whole", lowest=0),
+    KernelArg("bandwidth", "real", positive=True, infinite=True),
+    KernelArg("input_gain", "real", positive=True),
 )
 """The arguments of the kernel's ``run``, in order (before its output buffers)."""
 
