@@ -16,7 +16,7 @@ RK4_NODES = (0.0, 0.5, 0.5, 1.0)
 RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
     """The closed loop: integrate ``n_steps`` fixed steps from ``z0``.
 
