@@ -69,6 +69,7 @@ SECTION_TITLES = (
     "Lesson companion: problems 1-4",
     "Lesson companion: problems 5-7",
     "Parameter convergence without PE",
+    "Margins before hardware",
 )
 DIVERGING_GAMMA = 1e9  # RK4 at dt = 1e-3 leaves its stability region within a few steps
 

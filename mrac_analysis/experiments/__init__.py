@@ -12,6 +12,7 @@ from .companion import COMPANION
 from .concurrent import CONCURRENT
 from .excitation import EXCITATION, excitation_study
 from .gain_sweep import GAIN_SWEEP, gain_sweep
+from .margins import MARGINS
 from .nominal import NOMINAL
 from .registry import Study, register_study, registered_studies
 from .runs import METRIC_COLUMNS, run_design, run_row
@@ -42,6 +43,7 @@ for _study in (
     VARIANTS,
     COMPANION,
     CONCURRENT,
+    MARGINS,
 ):
     register_study(_study)
 del _study
