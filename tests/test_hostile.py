@@ -666,6 +666,7 @@ def test_empty_optional_tables_are_the_defaults(write, table):
         "variants",
         "companion",  # the lesson's name: its report answers the lesson's problems
         "concurrent_learning",
+        "margins",
     )
     assert config.gammas == ((2, 2), (8, 8), (30, 30))
     assert dict(config.commands) == {"zero": "0"}

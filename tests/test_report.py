@@ -422,6 +422,7 @@ def test_experiments_table_defaults_to_everything() -> None:
         "variants",
         "companion",
         "concurrent_learning",
+        "margins",
     )
     assert config.gammas == ((2, 2), (8, 8), (30, 30))
     assert dict(config.commands) == {"zero": "0"}
