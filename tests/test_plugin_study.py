@@ -167,7 +167,7 @@ def test_unknown_studies_and_keys_name_the_registered_ones(
 ) -> None:
     scenario = _scenario(tmp_path, '\n[experiments]\nrun = ["initial_conditon"]\n')
     listed = ", ".join(study.name for study in registered_studies())
-    assert listed.endswith(f"variants, companion, concurrent_learning, {NAME}")  # built-ins first
+    assert listed.endswith(f"companion, concurrent_learning, margins, {NAME}")  # built-ins first
     message = (
         rf"experiments\.run\[0\]: unknown experiment 'initial_conditon'; "
         rf"did you mean '{NAME}'\? \(experiments: {re.escape(listed)}\)"
