@@ -241,3 +241,15 @@ def test_cli_refuses_bad_input(args: list[str], message: str, capsys) -> None:
     assert raised.value.code == 2
     assert message in err
     assert len(err.strip().splitlines()) <= 2
+
+
+def test_laws_that_cannot_run_are_left_out_by_default_and_refused_by_name(lesson) -> None:
+    from mrac_analysis.experiments.margins import margin_laws
+
+    designs, skipped = margin_laws(lesson)
+    assert designs[0] is lesson
+    names = [d.law.name for d in designs]
+    assert len(names) == len(set(names)) and "concurrent-learning" in names
+    assert "mit" in skipped and "direct form" in skipped["mit"]
+    with pytest.raises(ScenarioError, match="direct form"):
+        margin_laws(lesson, ["mit"])

@@ -59,16 +59,26 @@ def margin_laws(
     names: Sequence[LawSpec] = laws if laws is not None else tuple(LAWS)
     designs = [] if laws is not None else [design]
     skipped: dict[str, str] = {}
-    for law in resolve_laws(design, names):
-        if any(law == d.law for d in designs):
-            continue
+    resolved = resolve_laws(design, names) if strict else None
+    for i, spec in enumerate(names):
         try:
+            law = resolved[i] if resolved is not None else resolve_laws(design, [spec])[0]
+            if any(law == d.law for d in designs):
+                continue
             designs.append(design if law == design.law else variant_design(design, law))
         except ScenarioError as exc:
             if strict:
                 raise
-            skipped[law.name] = str(exc)
+            skipped[_spec_name(spec)] = str(exc)
     return designs, skipped
+
+
+def _spec_name(spec: LawSpec) -> str:
+    if isinstance(spec, str):
+        return spec
+    if isinstance(spec, tuple):
+        return str(spec[0])
+    return str(getattr(spec, "name", spec))
 
 
 def margin_comparison(
