@@ -69,6 +69,7 @@ SECTION_TITLES = (
     "Lesson companion: problems 1-4",
     "Lesson companion: problems 5-7",
     "Parameter convergence without PE",
+    "Margins before hardware",
 )
 DIVERGING_GAMMA = 1e9  # RK4 at dt = 1e-3 leaves its stability region within a few steps
 
@@ -421,6 +422,7 @@ def test_experiments_table_defaults_to_everything() -> None:
         "variants",
         "companion",
         "concurrent_learning",
+        "margins",
     )
     assert config.gammas == ((2, 2), (8, 8), (30, 30))
     assert dict(config.commands) == {"zero": "0"}
