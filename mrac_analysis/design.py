@@ -27,7 +27,15 @@ from .stepsize import check_reference_step
 from .structure import MatchedPlant
 from .validation import as_matrix, as_number, as_positive_definite, as_vector
 
-__all__ = ["Actuator", "Design", "Noise", "SimulationSettings", "Uncertainty", "frozen_array"]
+__all__ = [
+    "Actuator",
+    "Design",
+    "Noise",
+    "SimulationSettings",
+    "Uncertainty",
+    "discrete_reference",
+    "frozen_array",
+]
 
 TIME = sympy.Symbol("t", real=True)
 """The time symbol shared by commands and disturbances."""
@@ -67,6 +75,9 @@ class SimulationSettings:
     ``method = "rk4"`` integrates the augmented state ``[x, xm, thetahat]`` by RK4 at ``dt``;
     ``"sampled"`` integrates plant and reference model by RK4 at ``dt`` while the controller and a
     forward-Euler estimator run every ``sample_period`` with zero-order hold (section 8.1).
+    ``reference_model = "discrete"`` (sampled only): the controller carries its own reference
+    model, advanced once per sample by its exact zero-order-hold discretisation
+    (:func:`discrete_reference`); the recorded ``xm`` holds ``xm[k]`` between samples.
     ``record_every`` keeps every k-th sample (and the last); metrics still see every step.
     ``limits`` bound the work of a run, a sweep and the certificates (:mod:`mrac_analysis.limits`).
     """
@@ -77,6 +88,7 @@ class SimulationSettings:
     sample_period: float | None = None
     record_every: int = 1
     limits: Limits = field(default_factory=Limits)
+    reference_model: Literal["continuous", "discrete"] = "continuous"
 
     @property
     def n_steps(self) -> int:
@@ -226,6 +238,14 @@ class Design:
             raise ScenarioError(
                 f"simulation.method: must be 'rk4' or 'sampled', got {settings.method!r}"
             )
+        if settings.reference_model != "continuous" and (
+            settings.reference_model != "discrete" or settings.method != "sampled"
+        ):
+            raise ScenarioError(
+                "simulation.reference_model: must be 'continuous' or 'discrete' (discrete only "
+                f"with method = 'sampled'), got {settings.reference_model!r} with method = "
+                f"{settings.method!r}"
+            )
         check_reference_step(self.reference.Am, settings.dt, settings.t_final)
 
     def _freeze(self) -> None:
@@ -272,6 +292,15 @@ class Design:
         P.setflags(write=False)
         return P
 
+    @cached_property
+    def discrete_reference(self) -> tuple[Float2D, Float2D, Float2D]:
+        """``(Ad, Bd, Bh)`` of the controller's own reference model at the sample period ``Ts``
+        (:func:`discrete_reference`; ``Bm``'s and ``B``'s columns, read-only), used with
+        ``simulation.reference_model = "discrete"``."""
+        settings = self.simulation
+        ts = settings.dt * settings.sample_ratio
+        return discrete_reference(self.reference.Am, self.reference.bm, self.plant.b, ts)
+
     def control_law_terms(self, channel: int = 0) -> tuple[sympy.Expr, ...]:
         """The terms of ``u = kx^T x + kr r - h(x) - thetahat^T phi(x)`` in the lesson's order
         (section 3), zero terms left out; ``thetahat_i`` are symbols ``<theta_i>_hat``
@@ -302,6 +331,34 @@ class Design:
         from .design_text import design_markdown
 
         return design_markdown(self)
+
+
+def discrete_reference(
+    Am: Float2D, Bm: Float2D, B: Float2D, ts: float
+) -> tuple[Float2D, Float2D, Float2D]:
+    """The exact zero-order-hold discretisation of ``xm_dot = Am xm + Bm r + B v`` at ``ts``:
+    ``xm[k+1] = Ad xm[k] + Bd r[k] + Bh v[k]`` for ``r`` and ``v`` held over each period
+    (``v = u - u_cmd``, the hedge), from the matrix exponential of the augmented matrix
+    ``[[Am, Bm, B], [0, 0, 0]] ts``. ``Bm``, ``B``: a vector (one input) or one column per input;
+    ``Bd``, ``Bh`` have their shapes. Read-only arrays."""
+    from scipy.linalg import expm
+
+    n = Am.shape[0]
+    bm = np.asarray(Bm, dtype=np.float64).reshape(n, -1)
+    b = np.asarray(B, dtype=np.float64).reshape(n, -1)
+    m = bm.shape[1]
+    size = n + 2 * m
+    augmented = np.zeros((size, size))
+    augmented[:n, :n] = Am
+    augmented[:n, n : n + m] = bm
+    augmented[:n, n + m :] = b
+    step = expm(augmented * ts)
+    out = (
+        step[:n, :n],
+        step[:n, n : n + m].reshape(np.shape(Bm)),
+        step[:n, n + m :].reshape(np.shape(B)),
+    )
+    return tuple(frozen_array(a) for a in out)  # type: ignore[return-value]
 
 
 def _check_shape(value: Any, *, key: str, shape: tuple[int, ...]) -> None:

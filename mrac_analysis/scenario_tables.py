@@ -277,6 +277,16 @@ def simulation_settings(
         whole_steps(sample_period, dt, key="simulation.sample_period", steps_word="steps")
     elif method == "sampled":
         raise ScenarioError("simulation.sample_period: required when method = 'sampled'")
+    reference_model = string(
+        table.get("reference_model", "continuous"), key="simulation.reference_model"
+    )
+    if reference_model not in ("continuous", "discrete") or (
+        reference_model == "discrete" and method != "sampled"
+    ):
+        raise ScenarioError(
+            "simulation.reference_model: must be 'continuous' or 'discrete' (discrete only "
+            f"with method = 'sampled'), got {reference_model!r} with method = {method!r}"
+        )
     record_every = table.get("record_every", 1)
     if (
         isinstance(record_every, bool)
@@ -292,6 +302,7 @@ def simulation_settings(
         t_final=t_final,
         method=method,  # type: ignore[arg-type]
         sample_period=sample_period,
+        reference_model=reference_model,  # type: ignore[arg-type]
         record_every=record_every,
         limits=limits,
     )

@@ -62,7 +62,15 @@ TABLES: dict[str, tuple[str, ...]] = {
         "initial_kx",
         "initial_kr",
     ),
-    "simulation": ("dt", "t_final", "method", "sample_period", "record_every", *LIMIT_KEYS),
+    "simulation": (
+        "dt",
+        "t_final",
+        "method",
+        "sample_period",
+        "reference_model",
+        "record_every",
+        *LIMIT_KEYS,
+    ),
     "uncertainty": ("matched", "unmatched", "noise"),
     "actuator": ("limit", "mode"),
 }

@@ -34,6 +34,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
         (method == METHOD_SAMPLED) != K_SAMPLED
         or saturation != K_SAT_MODE
         or has_noise != K_HAS_NOISE
+        or discrete_ref != K_DISCRETE_REF
     ):
         raise ValueError("kernel inputs do not match the structure this kernel was compiled for")
     n = N_STATES
@@ -74,6 +75,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
     # and a step's end is often exactly the next step's start).
     t_memo = np.nan
     r_memo = command(0.0)  # typed as the command (a tuple with several inputs)
+    r_held = r_memo  # K_DISCRETE_REF: the last sample's command
     # K_CMD_JUMPS: the command jumps at the grid steps jump_steps (sorted): the step that ends
     # on a jump reads its last stage just before it (the left limit), the step that starts on
     # one its first stage just after it, so RK4 integrates each piece as the smooth function
@@ -119,6 +121,10 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
             r_memo = command(t)
             t_memo = t
         r = r_memo
+        if K_DISCRETE_REF and k % sample_ratio == 0:
+            if k > 0:  # xm[k] from the last sample's xm, r, u (held since)
+                reference_step(z, r_held, u_hold, ucmd_hold, iv, Ad, Bd, Bh)
+            r_held = r
         model_calls(z, calls)
         if N_INPUTS > 1 and (not K_SAMPLED or k % sample_ratio == 0):
             sample_inputs(t, noise_row, r, z, iv, work, noise, Pb, gamma, law_params, limit, ts)
@@ -322,7 +328,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                     else:
                         for c in range(N_INPUTS):
                             model += b[i * N_INPUTS + c] * (iv[IN_US, c] - iv[IN_UCMDS, c])
-                kd[n + i] = model
+                kd[n + i] = 0.0 if K_DISCRETE_REF else model  # held between samples
             if K_FILTER and not K_SAMPLED:
                 for j in range(N_FILTER):
                     filt[j] = ztmp[2 * n + pw + j]

@@ -233,3 +233,29 @@ def post_inputs(t, z, r, iv, work, gamma, law_params, step):
         law_post(ctx)
         for j in range(p):
             z[off + j] = theta_hat[j]
+
+
+@njit(error_model="numpy")
+def reference_step(z, r, u, u_cmd, iv, Ad, Bd, Bh):
+    """The controller's discrete reference model (``K_DISCRETE_REF``) over one sample period,
+    in place in ``z = [., xm, .]``: ``xm <- Ad xm + Bd r`` (+ ``Bh (u - u_cmd)`` with the hedge),
+    ``r``, ``u``, ``u_cmd`` the last sample's (with several inputs the held rows of ``iv``);
+    ``Bd`` and ``Bh`` row-major, one entry per state and input."""
+    n = N_STATES
+    xm = np.zeros(n)
+    for i in range(n):
+        v = 0.0
+        for q in range(n):
+            v += Ad[i, q] * z[n + q]
+        if N_INPUTS == 1:
+            v += Bd[i] * r
+            if K_SAT_MODE == SAT_HEDGE:
+                v += Bh[i] * (u - u_cmd)
+        else:
+            for c in range(N_INPUTS):
+                v += Bd[i * N_INPUTS + c] * r[c]
+                if K_SAT_MODE == SAT_HEDGE:
+                    v += Bh[i * N_INPUTS + c] * (iv[IN_UH, c] - iv[IN_UCMDH, c])
+        xm[i] = v
+    for i in range(n):
+        z[n + i] = xm[i]

@@ -99,11 +99,15 @@ class KernelStructure:
         Actuator mode: 0 clip, 1 freeze, 2 hedge (:data:`~.signature.SATURATION`).
     has_noise : bool
         Measurement noise is added to the state the controller sees.
+    discrete_ref : bool
+        The sampled controller's own discrete reference model (``reference_model =
+        "discrete"``), advanced once per sample instead of integrated with the plant.
     """
 
     sampled: bool = False
     saturation: int = 0
     has_noise: bool = False
+    discrete_ref: bool = False
 
     def lines(self) -> list[str]:
         return [
@@ -111,6 +115,7 @@ class KernelStructure:
             f"K_SAMPLED = {bool(self.sampled)!r}",
             f"K_SAT_MODE = {int(self.saturation)!r}",
             f"K_HAS_NOISE = {bool(self.has_noise)!r}",
+            f"K_DISCRETE_REF = {bool(self.discrete_ref)!r}",
         ]
 
 

@@ -75,6 +75,10 @@ class KernelInputs:
     has_noise: bool
     jump_steps: Float1D
     jump_shift: float
+    discrete_ref: bool
+    Ad: Float2D
+    Bd: Float1D
+    Bh: Float1D
     law: str
     ideal: Float1D
 
@@ -113,6 +117,10 @@ class BatchInputs:
     has_noise: bool
     jump_steps: Float1D
     jump_shift: float
+    discrete_ref: bool
+    Ad: Float3D
+    Bd: Float2D
+    Bh: Float2D
     law: str
     ideal: Float2D
 
@@ -186,13 +194,17 @@ def _inputs_structure(inputs: KernelInputs | BatchInputs) -> KernelStructure:
         sampled=inputs.method == METHODS["sampled"],
         saturation=int(inputs.saturation),
         has_noise=bool(inputs.has_noise),
+        discrete_ref=bool(inputs.discrete_ref),
     )
 
 
 def check_structure(kernel: ModuleType, inputs: KernelInputs | BatchInputs) -> None:
     """Raise ValueError unless ``inputs`` have the structure compiled into ``kernel``."""
     compiled = KernelStructure(
-        sampled=kernel.K_SAMPLED, saturation=kernel.K_SAT_MODE, has_noise=kernel.K_HAS_NOISE
+        sampled=kernel.K_SAMPLED,
+        saturation=kernel.K_SAT_MODE,
+        has_noise=kernel.K_HAS_NOISE,
+        discrete_ref=kernel.K_DISCRETE_REF,
     )
     given = _inputs_structure(inputs)
     if given != compiled:
@@ -370,6 +382,11 @@ def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInpu
     z0 = np.concatenate(parts).astype(np.float64)
     P = kernel_lyapunov_matrix(design)
     jumps, shift = grid_jumps(design)
+    discrete = settings.reference_model == "discrete"
+    if discrete:
+        Ad, Bd, Bh = design.discrete_reference
+    else:
+        Ad, Bd, Bh = np.zeros((n, n)), np.zeros(plant.b.size), np.zeros(plant.b.size)
     return KernelInputs(
         dt=float(settings.dt),
         n_steps=int(settings.n_steps),
@@ -395,6 +412,10 @@ def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInpu
         has_noise=has_noise,
         jump_steps=jumps,
         jump_shift=shift,
+        discrete_ref=discrete,
+        Ad=own_array(Ad),
+        Bd=own_array(Bd).reshape(-1),
+        Bh=own_array(Bh).reshape(-1),
         law=design.law.name,
         ideal=own_array(plant.theta if theta is None else theta),
     )

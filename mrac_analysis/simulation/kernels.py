@@ -41,6 +41,7 @@ def kernel_structure(design: Design) -> KernelStructure:
         sampled=design.simulation.method == "sampled",
         saturation=SATURATION[design.actuator.mode],
         has_noise=design.uncertainty.noise is not None,
+        discrete_ref=design.simulation.reference_model == "discrete",
     )
 
 

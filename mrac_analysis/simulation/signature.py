@@ -110,6 +110,12 @@ KERNEL_ARGS: tuple[KernelArg, ...] = (
     KernelArg("has_noise", "flag"),
     KernelArg("jump_steps", "array", ("jumps",)),
     KernelArg("jump_shift", "real", positive=True),
+    # The controller's discrete reference model (K_DISCRETE_REF): xm[k+1] = Ad xm[k] + Bd r[k]
+    # (+ Bh (u - u_cmd) with the hedge), zeros when the continuous one is integrated.
+    KernelArg("discrete_ref", "flag"),
+    KernelArg("Ad", "array", ("n", "n"), per_run=True),
+    KernelArg("Bd", "array", ("nu",), per_run=True),
+    KernelArg("Bh", "array", ("nu",), per_run=True),
 )
 """The arguments of the kernel's ``run``, in order (before its output buffers)."""
 
