@@ -32,7 +32,15 @@ EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 
-COMMANDS: tuple[str, ...] = ("simulate", "certify", "compare", "report", "variants", "sweep")
+COMMANDS: tuple[str, ...] = (
+    "simulate",
+    "certify",
+    "compare",
+    "report",
+    "variants",
+    "sweep",
+    "codegen",
+)
 """Subcommands, one module each in :mod:`mrac_analysis.commands` defining ``add_parser(sub)``."""
 
 

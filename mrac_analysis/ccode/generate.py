@@ -138,6 +138,7 @@ def generate_c(
         prefix.
     """
     check_prefix(prefix)
+    check_law(design)
     target = codegen_design(design, sample_period)
     _check_features(target)
     notes: list[str] = []
