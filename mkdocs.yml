@@ -15,6 +15,7 @@ nav:
   - The lesson report: report.md
   - The lesson as a notebook: lesson.ipynb
   - Performance: performance.md
+  - C code of the sampled controller: codegen.md
   - Command line: cli.md
   - Limits and guarantees: limits.md
   - Architecture: architecture.md

@@ -63,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
         out = args.out if args.out is not None else directory_for_name(design.name, "codegen")
     except ScenarioError as exc:
         raise ScenarioError(f"{args.scenario}: {exc}" if args.scenario else str(exc)) from None
+    if out.exists() and not out.is_dir():
+        raise ScenarioError(f"--out: {out} exists and is not a directory")
     code = generate_c(design, args.prefix, single=args.single, sample_period=args.sample_period)
     for path in write_c(code, out):
         print(f"wrote {path}")
