@@ -269,6 +269,17 @@ def _step(
         f"    {real} t = {time};",
         f"    {real} phi[{up}_NP], e[{up}_N], thdot[{up}_NP], next[{up}_N];",
     ]
+    # The reference model's update (the kernel's reference_step), its input terms below.
+    reference = [
+        "    /* the reference model to the next sample: xm <- Ad xm + Bd r"
+        + (" + Bh (u - u_cmd)" if hedge else "")
+        + " */",
+        f"    for (i = 0; i < {up}_N; ++i) {{",
+        f"        {real} m = {zero};",
+        f"        for (q = 0; q < {up}_N; ++q) {{",
+        f"            m += {up}_AD[i][q] * s->xm[q];",
+        "        }",
+    ]
     if ni == 1:
         freeze_test = " && !(v != u_cmd)" if freeze else ""
         lines += [
@@ -287,14 +298,7 @@ def _step(
             "    }",
             "    u[0] = v;",
             "    s->u[0] = v;",
-            "    /* the reference model to the next sample: xm <- Ad xm + Bd r"
-            + (" + Bh (u - u_cmd)" if hedge else "")
-            + " */",
-            f"    for (i = 0; i < {up}_N; ++i) {{",
-            f"        {real} m = {zero};",
-            f"        for (q = 0; q < {up}_N; ++q) {{",
-            f"            m += {up}_AD[i][q] * s->xm[q];",
-            "        }",
+            *reference,
             f"        m += {up}_BD[i] * r[0];",
         ]
         if hedge:
@@ -330,14 +334,7 @@ def _step(
             f"    for (c = 0; c < {up}_NI; ++c) {{",
             "        s->u[c] = u[c];",
             "    }",
-            "    /* the reference model to the next sample: xm <- Ad xm + Bd r"
-            + (" + Bh (u - u_cmd)" if hedge else "")
-            + " */",
-            f"    for (i = 0; i < {up}_N; ++i) {{",
-            f"        {real} m = {zero};",
-            f"        for (q = 0; q < {up}_N; ++q) {{",
-            f"            m += {up}_AD[i][q] * s->xm[q];",
-            "        }",
+            *reference,
             f"        for (c = 0; c < {up}_NI; ++c) {{",
             f"            m += {up}_BD[i * {up}_NI + c] * r[c];",
         ]
