@@ -16,6 +16,7 @@ nav:
   - The lesson as a notebook: lesson.ipynb
   - Performance: performance.md
   - Large sweeps and clusters: distributed.md
+  - C code of the sampled controller: codegen.md
   - Command line: cli.md
   - Limits and guarantees: limits.md
   - Architecture: architecture.md

@@ -40,6 +40,7 @@ COMMANDS: tuple[str, ...] = (
     "variants",
     "sweep",
     "margins",
+    "codegen",
 )
 """Subcommands, one module each in :mod:`mrac_analysis.commands` defining ``add_parser(sub)``."""
 

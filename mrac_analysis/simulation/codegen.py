@@ -108,12 +108,16 @@ class KernelStructure:
     actuator : bool
         The actuator's delay, lag and input gain (``[actuator] delay / bandwidth / gain``) sit
         between the saturated control and the plant; their values are kernel arguments.
+    discrete_ref : bool
+        The sampled controller's own discrete reference model (``reference_model =
+        "discrete"``), advanced once per sample instead of integrated with the plant.
     """
 
     sampled: bool = False
     saturation: int = 0
     has_noise: bool = False
     actuator: bool = False
+    discrete_ref: bool = False
 
     def lines(self) -> list[str]:
         return [
@@ -122,6 +126,7 @@ class KernelStructure:
             f"K_SAT_MODE = {int(self.saturation)!r}",
             f"K_HAS_NOISE = {bool(self.has_noise)!r}",
             f"K_ACTUATOR = {bool(self.actuator)!r}",
+            f"K_DISCRETE_REF = {bool(self.discrete_ref)!r}",
         ]
 
 

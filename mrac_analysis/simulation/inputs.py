@@ -79,6 +79,10 @@ class KernelInputs:
     delay_steps: int
     bandwidth: float
     input_gain: float
+    discrete_ref: bool
+    Ad: Float2D
+    Bd: Float1D
+    Bh: Float1D
     law: str
     ideal: Float1D
 
@@ -121,6 +125,10 @@ class BatchInputs:
     delay_steps: int
     bandwidth: float
     input_gain: float
+    discrete_ref: bool
+    Ad: Float3D
+    Bd: Float2D
+    Bh: Float2D
     law: str
     ideal: Float2D
 
@@ -195,6 +203,7 @@ def _inputs_structure(inputs: KernelInputs | BatchInputs) -> KernelStructure:
         saturation=int(inputs.saturation),
         has_noise=bool(inputs.has_noise),
         actuator=bool(inputs.actuator_dynamics),
+        discrete_ref=bool(inputs.discrete_ref),
     )
 
 
@@ -205,6 +214,7 @@ def check_structure(kernel: ModuleType, inputs: KernelInputs | BatchInputs) -> N
         saturation=kernel.K_SAT_MODE,
         has_noise=kernel.K_HAS_NOISE,
         actuator=kernel.K_ACTUATOR,
+        discrete_ref=kernel.K_DISCRETE_REF,
     )
     given = _inputs_structure(inputs)
     if given != compiled:
@@ -383,6 +393,11 @@ def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInpu
     P = kernel_lyapunov_matrix(design)
     jumps, shift = grid_jumps(design)
     actuator = design.actuator
+    discrete = settings.reference_model == "discrete"
+    if discrete:
+        Ad, Bd, Bh = design.discrete_reference
+    else:
+        Ad, Bd, Bh = np.zeros((n, n)), np.zeros(plant.b.size), np.zeros(plant.b.size)
     return KernelInputs(
         dt=float(settings.dt),
         n_steps=int(settings.n_steps),
@@ -412,6 +427,10 @@ def kernel_inputs(design: Design, *, theta: Float1D | None = None) -> KernelInpu
         delay_steps=actuator.delay_steps(settings.dt),
         bandwidth=float(np.inf if actuator.bandwidth is None else actuator.bandwidth),
         input_gain=float(actuator.gain),
+        discrete_ref=discrete,
+        Ad=own_array(Ad),
+        Bd=own_array(Bd).reshape(-1),
+        Bh=own_array(Bh).reshape(-1),
         law=design.law.name,
         ideal=own_array(plant.theta if theta is None else theta),
     )

@@ -42,6 +42,7 @@ def kernel_structure(design: Design) -> KernelStructure:
         saturation=SATURATION[design.actuator.mode],
         has_noise=design.uncertainty.noise is not None,
         actuator=design.actuator.dynamics,
+        discrete_ref=design.simulation.reference_model == "discrete",
     )
 
 
