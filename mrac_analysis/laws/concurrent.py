@@ -198,7 +198,7 @@ class ConcurrentLearning(AdaptiveLaw):
         return (
             {},
             {"xdot": "exact", "stack_size": 5, "novelty": 0.0},
-            {"gamma_c": 0.5, "delay": 3, "bound": 4.0},
+            {"gamma_c": 0.5, "delay": 3, "bound": 4.0, "gamma_mu": 2.0},
         )
 
     @classmethod
