@@ -98,11 +98,14 @@ def test_a_scenario_without_a_run_list_gets_the_studies_that_fit_it() -> None:
     users = tuple(n for n in every if n != "companion")
     assert experiments_config(_load("pendulum")).run == users
     assert "lesson" in left_out(_load("pendulum"))["companion"]
-    # chain3 has a known term h(x) = -x1^3, which concurrent learning does not take.
+    # chain3 has a known term h(x) = -x1^3, which concurrent learning takes (LawContext.h).
     chain = _load("chain3")
-    assert experiments_config(chain).run == tuple(n for n in users if n != "concurrent_learning")
-    assert "h(x)" in left_out(chain)["concurrent_learning"]
+    assert experiments_config(chain).run == users
+    assert "concurrent_learning" not in left_out(chain)
     assert "lesson" in left_out(chain)["companion"]
+    # Several inputs: concurrent learning's stack is one channel's.
+    aircraft = ma.load_scenario("aircraft-lateral-direct")
+    assert "one input" in left_out(aircraft)["concurrent_learning"]
     disturbed = _load("disturbed")
     assert experiments_config(disturbed).run == tuple(n for n in users if n != "sample_period")
     assert "measurement noise" in left_out(disturbed)["sample_period"]
