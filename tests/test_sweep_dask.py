@@ -65,7 +65,13 @@ def test_a_worker_killed_mid_sweep_loses_and_repeats_nothing(
                 reports.append(done)
                 if done == 0 or killed:
                     return
+                # A worker running tasks, else one holding results not yet gathered; at a
+                # moment with neither (between two submissions), try at the next report.
                 busy = [w for w, keys in watcher.processing().items() if keys]
+                if not busy:
+                    busy = [w for w, keys in watcher.has_what().items() if keys]
+                if not busy:
+                    return
                 pid = watcher.run(os.getpid, workers=busy[:1])[busy[0]]
                 os.kill(pid, signal.SIGKILL)
                 killed.append(pid)
