@@ -102,7 +102,7 @@ def stack_history(design: Design, run: Trajectory | None = None) -> StackHistory
     r_c, t_c = np.ascontiguousarray(run.r), np.ascontiguousarray(run.t)
     kernel.regressor_samples(x_seen, r_c, t_c, phi)
     h = np.zeros((x_seen.shape[0], 1))
-    if not _is_zero(design.plant.h):
+    if design.plant.h != 0:  # one input (the law refuses several): h is one expression
         kernel.known_terms(x_seen, r_c, t_c, h)
     params = law.pack(p)
     post_step = _compiled_post_step()
@@ -173,13 +173,6 @@ def stack_history(design: Design, run: Trajectory | None = None) -> StackHistory
         oracle=law.xdot == "exact",
         mu=np.array(mus) if layout.extra else None,
     )
-
-
-def _is_zero(expr: Any) -> bool:
-    try:
-        return bool(expr == 0)
-    except TypeError:  # pragma: no cover - a sympy matrix
-        return False
 
 
 def _compiled_post_step() -> Any:
