@@ -9,6 +9,8 @@ sweep and Monte Carlo batch, in this checkout and in a clean worktree of ``--bas
     python scripts/check_bit_identical.py                 # against main
     python scripts/check_bit_identical.py --base HEAD~3   # against any revision
     python scripts/check_bit_identical.py --quick         # laws x structures on the lesson only
+    python scripts/check_bit_identical.py --quick --save-base base.npz   # keep the base's capture
+    python scripts/check_bit_identical.py --quick --base-file base.npz   # compare with a kept one
 
 Exit 0 when everything is identical, 1 when anything differs (each difference listed with its
 largest absolute deviation), 2 on a usage error. Each side runs in its own interpreter with its
@@ -217,11 +219,29 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", default=None, help="revision to compare with (default main)")
     parser.add_argument("--quick", action="store_true", help="the lesson's laws x structures only")
+    parser.add_argument(
+        "--save-base", type=Path, help="also keep the base's capture in this .npz file"
+    )
+    parser.add_argument(
+        "--base-file",
+        type=Path,
+        help="compare with a capture kept by --save-base instead of running the base again",
+    )
     parser.add_argument("--capture", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.capture is not None:
         np.savez(args.capture, **capture(args.quick))
         return 0
+    if args.base_file is not None:
+        if not args.base_file.is_file():
+            print(f"--base-file {args.base_file}: no such file", file=sys.stderr)
+            return 2
+        with tempfile.TemporaryDirectory(prefix="bit-identical-") as tmp:
+            _run_side(HERE, args.quick, Path(tmp) / "new.npz", Path(tmp) / "cache-new")
+            with np.load(args.base_file) as o, np.load(Path(tmp) / "new.npz") as n:
+                return _report(
+                    str(args.base_file), {k: o[k] for k in o.files}, {k: n[k] for k in n.files}
+                )
     base = args.base
     if base is None:
         known = subprocess.run(
@@ -245,9 +265,15 @@ def main() -> int:
             _run_side(HERE, args.quick, work / "new.npz", work / "cache-new")
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(old_tree)], cwd=HERE)
+        if args.save_base is not None:
+            args.save_base.write_bytes((work / "old.npz").read_bytes())
         with np.load(work / "old.npz") as o, np.load(work / "new.npz") as n:
             old = {k: o[k] for k in o.files}
             new = {k: n[k] for k in n.files}
+    return _report(base, old, new)
+
+
+def _report(base: str, old: dict[str, np.ndarray], new: dict[str, np.ndarray]) -> int:
     problems = compare(old, new)
     added = sorted(set(new) - set(old))
     summary = {"base": base, "arrays": len(old), "differences": len(problems)}
