@@ -321,7 +321,7 @@ def test_cli_sweep_writes_csv_and_exits_0(tmp_path, capsys):
     assert len(lines) == 5
 
 
-def test_cli_sweep_nonfinite_runs_still_exit_0(capsys):
+def test_cli_sweep_nonfinite_runs_are_rows_and_exit_1(capsys):
     code = main(
         [
             "sweep",
@@ -335,7 +335,7 @@ def test_cli_sweep_nonfinite_runs_still_exit_0(capsys):
         ]
     )
     captured = capsys.readouterr()
-    assert code == 0, captured.err
+    assert code == 1, captured.err
     assert "non-finite at t=" in captured.out
     assert "2 runs, 1 ok, 1 non-finite" in captured.err
 

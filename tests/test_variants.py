@@ -29,7 +29,7 @@ from mrac_analysis.experiments.variants import (
     variants_table,
 )
 from mrac_analysis.laws import LAWS, default_laws, law_from_options
-from mrac_analysis.scenario import BUILTIN_SCENARIOS, design_with
+from mrac_analysis.scenario import BUILTIN_SCENARIOS, design_with, scenario_text
 
 # The laws of the lesson's (known-gain) form; the direct-only MIT rule is compared on a direct
 # scenario in tests/test_direct_mrac.py.
@@ -369,3 +369,22 @@ def test_command_bad_input_exits_2(capsys, args: list[str], message: str) -> Non
     assert code == 2
     assert re.search(message, err), err
     assert "Traceback" not in err
+
+
+def test_command_exits_1_when_a_law_diverges(tmp_path, capsys) -> None:
+    # gamma = 1e9 at dt = 0.01 puts the adaptation loop far outside RK4's stability region, so
+    # the gradient run becomes non-finite within the 2 s horizon; the table still lists it.
+    text = scenario_text()[0]
+    for old, new in (
+        ("gamma = [8, 8]", "gamma = [1e9, 1e9]"),
+        ("dt = 0.001", "dt = 0.01"),
+        ("t_final = 20.0", "t_final = 2.0"),
+    ):
+        assert old in text
+        text = text.replace(old, new)
+    scenario = tmp_path / "diverges.toml"
+    scenario.write_text(text)
+    code, out, err = run_cli(capsys, "variants", str(scenario), "--laws", "gradient")
+    assert code == 1, err
+    assert "non-finite at t=" in out
+    assert "1 of 1 runs became non-finite: gradient" in err

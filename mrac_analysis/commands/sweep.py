@@ -22,8 +22,9 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="vary scenario keys over a grid or at random; one CSV row per run",
         description="Run the scenario for every grid point and random draw, locally on all "
         "cores or on a Dask cluster, and write one row per run: the varied values, the run "
-        "metrics and a status ('ok' or 'non-finite at t=...'). Exit 0 when the sweep ran (even "
-        "if some runs went non-finite: they are rows), 2 for bad input.",
+        "metrics and a status ('ok' or 'non-finite at t=...'). Exit 0 when every run finished, "
+        "1 when some went non-finite (they are rows of the output all the same), 2 for bad "
+        "input.",
         handler=run,
     )
     p.add_argument(
@@ -173,4 +174,4 @@ def run(args: argparse.Namespace) -> int:
         print(summary, file=sys.stderr)
     else:
         print(f"{summary}; saved to {args.out}")
-    return 0
+    return 0 if ok == total else 1

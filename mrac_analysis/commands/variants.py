@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import tomllib
 from typing import TYPE_CHECKING, Any
 
@@ -28,7 +29,8 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "[experiments.variants] table, else the library defaults; NAME:KEY=VALUE,... gives "
         "them inline (values in TOML syntax, e.g. projection:bound=2 or "
         "'projection:lower=[-2,-2],upper=[2,2]'). A run that becomes non-finite is a row with "
-        "its status. Exit 0 when the table is printed, 2 for bad input.",
+        "its status. Exit 0 when every law's run finished, 1 when one became non-finite (the "
+        "table and CSV still hold it), 2 for bad input.",
         handler=run,
     )
     p.add_argument(
@@ -100,6 +102,14 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         table.to_csv(args.out)
         print(f"Saved {len(table)} rows to {args.out}")
+    diverged = [row["run"] for row in table.rows if row.get("status") != "ok"]
+    if diverged:
+        print(
+            f"mrac-analysis: {len(diverged)} of {len(table)} runs became non-finite: "
+            + ", ".join(str(name) for name in diverged),
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
