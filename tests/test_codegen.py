@@ -7,12 +7,18 @@ estimates and ``xm[k]`` compared, at most 1e-12 relative to each signal's peak) 
 and for several inputs, a co-simulation (the plant integrated here by RK4 from the kernel's
 printed ``plant_rhs``, the C controller in the loop) equal to the library's run to 1e-12. The
 cases cover the lesson, the laws of robust-variants, a direct-form scenario and the two-input
-``aircraft-lateral-direct``, every supported law and the three saturation modes.
+``aircraft-lateral-direct``, every supported law and the three saturation modes. Concurrent
+learning (a law with a state of its own: the ring of samples, the history stack, ``S``, ``v``
+and, in the direct form, ``mu``) is also compared through its state: ``mu`` at every sample and
+the final stack against :func:`~mrac_analysis.certificates.stack_history` (the law's
+``post_step`` replayed in Python over the run's samples).
 """
 
 from __future__ import annotations
 
 import re
+import tomllib
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -27,13 +33,38 @@ from mrac_analysis.ccode.measure import (
     replay,
     sample_records,
 )
+from mrac_analysis.certificates.stack_history import stack_history
 from mrac_analysis.cli import main
 from mrac_analysis.exceptions import ScenarioError
+from mrac_analysis.laws import LAWS, register_law
+from mrac_analysis.laws.concurrent import ConcurrentLearning
+from mrac_analysis.laws.concurrent_kernels import H_COUNT, H_EVENTS, H_LAMBDA, H_MU
 from mrac_analysis.scenario import design_with
 
 needs_cc = pytest.mark.skipif(c_compiler() is None, reason="no C compiler (cc or $CC) found")
 
 TS = 0.01
+CL = {"adaptation.law": "concurrent-learning"}
+# The lesson's plant with a known matched term h(x) = 0.5 x1^2 + cos(x2) (the stack records h).
+KNOWN_H = tomllib.loads("""
+name = "lesson-known-h"
+[plant]
+states = ["x1", "x2"]
+inputs = ["u"]
+parameters = { theta1 = 1.2, theta2 = -0.4 }
+equations = ["x2", "theta1*sin(x1) + theta2*x1*x2 + u + 0.5*x1**2 + cos(x2)"]
+initial_state = [0.8, -0.3]
+[reference_model]
+A = [[0, 1], [-4, -3]]
+B = [[0], [4]]
+[command]
+r = "0.8*sin(0.7*t) + 0.35*sin(1.9*t)"
+[adaptation]
+gamma = [8, 8]
+[simulation]
+dt = 0.001
+t_final = 20.0
+""")
 LIMIT = {"actuator.limit": 1.0}
 SMALL = {"actuator.limit": 0.3}  # the two-input loop's peak |u| is about 0.7
 CASES: dict[str, tuple[str, dict[str, Any]]] = {
@@ -86,6 +117,33 @@ CASES: dict[str, tuple[str, dict[str, Any]]] = {
         "wing-rock-direct",
         {"adaptation.law": "projection", "adaptation.bound": 30.0},
     ),
+    # Concurrent learning: estimated derivatives (default options); the oracle's exact xdot with
+    # a small stack; the other options with the exact projection ball binding and freeze; the
+    # direct form (gamma_c = 0.3: the default 1 diverges there, docs/laws.md) estimating mu;
+    # a known h.
+    "lesson-concurrent": ("lesson-18-2", CL),
+    "lesson-concurrent-exact": (
+        "lesson-18-2",
+        {**CL, "adaptation.xdot": "exact", "adaptation.stack_size": 5, "adaptation.novelty": 0.0},
+    ),
+    "lesson-concurrent-options-freeze": (
+        "lesson-18-2",
+        {
+            **CL,
+            "adaptation.gamma_c": 0.5,
+            "adaptation.delay": 3,
+            "adaptation.bound": 1.0,
+            "adaptation.stack_size": 5,
+            "actuator.limit": 1.5,
+            "actuator.mode": "freeze",
+        },
+    ),
+    "wing-rock-direct-concurrent": ("wing-rock-direct", {**CL, "adaptation.gamma_c": 0.3}),
+    "wing-rock-direct-concurrent-exact": (
+        "wing-rock-direct",
+        {**CL, "adaptation.gamma_c": 0.3, "adaptation.xdot": "exact"},
+    ),
+    "known-h-concurrent": ("lesson-known-h", CL),
     "aircraft-lateral-direct": ("aircraft-lateral-direct", {}),
     "aircraft-e-mod-freeze": (
         "aircraft-lateral-direct",
@@ -99,7 +157,13 @@ CASES: dict[str, tuple[str, dict[str, Any]]] = {
 T_FINAL = {"robust-variants": 100.0}
 # Each case compiles a kernel of its own (a few seconds, more on a loaded machine): the lesson,
 # a direct-form and the two-input case run in the quick suite, the others are marked slow.
-QUICK = ("lesson-gradient", "robust-projection", "wing-rock-direct", "aircraft-lateral-direct")
+QUICK = (
+    "lesson-gradient",
+    "robust-projection",
+    "wing-rock-direct",
+    "aircraft-lateral-direct",
+    "lesson-concurrent",
+)
 NODES, WEIGHTS = (0.0, 0.5, 0.5, 1.0), (1.0, 2.0, 2.0, 1.0)  # the kernel's RK4
 
 
@@ -108,7 +172,8 @@ def case_design(case: str) -> ma.Design:
     changes = {**changes, "simulation.t_final": T_FINAL.get(name, 20.0)}
     if name == "aircraft-lateral-direct":
         changes["simulation.t_final"] = 10.0
-    return design_with(ma.load_scenario(name), changes)
+    scenario = ma.load_scenario(KNOWN_H if name == "lesson-known-h" else name)
+    return design_with(scenario, changes)
 
 
 def relative(a: np.ndarray, b: np.ndarray) -> float:
@@ -123,8 +188,9 @@ def relative(a: np.ndarray, b: np.ndarray) -> float:
 def test_replay_equals_the_sampled_simulation(case: str, tmp_path) -> None:
     design = case_design(case)
     code = generate_c(design, sample_period=TS)
-    records = sample_records(codegen_design(design, TS))
-    u, theta, xm = replay(Controller(compile_c(code, tmp_path), code), records)
+    target = codegen_design(design, TS)
+    records = sample_records(target)
+    u, theta, xm, law = replay(Controller(compile_c(code, tmp_path), code), records)
     assert relative(u, records.u) <= 1e-12
     assert relative(theta, records.theta) <= 1e-12
     assert relative(xm, records.xm) <= 1e-12
@@ -133,6 +199,31 @@ def test_replay_equals_the_sampled_simulation(case: str, tmp_path) -> None:
     limit = CASES[case][1].get("actuator.limit")
     if limit is not None:
         assert np.max(np.abs(records.u)) == pytest.approx(limit)
+    if isinstance(design.law, ConcurrentLearning):
+        _check_the_law_state(target, law, theta)
+
+
+def _check_the_law_state(target: ma.Design, law: np.ndarray, theta: np.ndarray) -> None:
+    """The C law's own state against stack_history's replay of the law's post_step over the
+    library's run. The replay rebuilds the control the law saw from the record (u_cmd plus
+    the update's change, rounded differently from the kernel's), so it is an independent
+    reference equal to rounding: 1e-12 relative (measured: 0 for the stack's sums and
+    lambda_min, up to 2.3e-15 for mu)."""
+    history = stack_history(target, ma.simulate(target))
+    stack = history.stack
+    assert law[-1, H_COUNT] == stack.phi.shape[0] > 0
+    assert law[-1, H_EVENTS] == stack.events > stack.phi.shape[0]  # points were replaced
+    assert law[-1, H_LAMBDA] == pytest.approx(stack.lambda_min, rel=1e-12)
+    layout = target.law.layout(target.plant.n_states, target.plant.n_parameters)
+    q = layout.q
+    assert relative(law[-1, layout.s : layout.v].reshape(q, q), stack.S) <= 1e-12
+    assert relative(law[-1, layout.v : layout.last], stack.v) <= 1e-12
+    if history.mu is not None:  # the direct form: mu at every sample, and it learned 1/Lambda
+        assert law.shape[0] == history.mu.shape[0]
+        assert relative(law[:, H_MU], history.mu) <= 1e-12
+        assert law[-1, H_MU] == pytest.approx(1.0 / 3.0, rel=0.05)
+    if target.law.bound is not None:  # the exact projection ball binds
+        assert np.max(np.linalg.norm(theta, axis=1)) == pytest.approx(target.law.bound, rel=1e-12)
 
 
 def _co_simulation(design: ma.Design, controller: Controller) -> np.ndarray:
@@ -171,7 +262,16 @@ def _co_simulation(design: ma.Design, controller: Controller) -> np.ndarray:
 
 
 @needs_cc
-@pytest.mark.parametrize("case", ["lesson-gradient", "wing-rock-direct", "aircraft-lateral-direct"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "lesson-gradient",
+        "wing-rock-direct",
+        "aircraft-lateral-direct",
+        pytest.param("lesson-concurrent", marks=pytest.mark.slow),
+        pytest.param("wing-rock-direct-concurrent", marks=pytest.mark.slow),
+    ],
+)
 def test_co_simulation_equals_the_library_run(case: str, tmp_path) -> None:
     target = codegen_design(case_design(case), TS)
     code = generate_c(target)
@@ -206,8 +306,8 @@ def test_single_precision_states_its_measured_error(tmp_path) -> None:
     records = sample_records(codegen_design(design, TS))
     (tmp_path / "s").mkdir()
     (tmp_path / "d").mkdir()
-    u_f, _, _ = replay(Controller(compile_c(code, tmp_path / "s"), code), records)
-    u_d, _, _ = replay(Controller(compile_c(double, tmp_path / "d"), double), records)
+    u_f = replay(Controller(compile_c(code, tmp_path / "s"), code), records).u
+    u_d = replay(Controller(compile_c(double, tmp_path / "d"), double), records).u
     error = relative(u_f, u_d)
     assert f"{error:.3g}" == stated.group(1)
     assert 0 < error < 1e-4  # float's 2^-24 rounding, amplified little by the loop
@@ -251,9 +351,34 @@ def test_refusals_are_exit_2_by_name(args, fragment, tmp_path, capsys) -> None:
     assert not (tmp_path / "out").exists()
 
 
-def test_concurrent_learning_is_refused(lesson: ma.Design) -> None:
-    design = design_with(lesson, {"adaptation.law": "concurrent-learning"})
-    with pytest.raises(ScenarioError, match="concurrent learning keeps a history stack"):
+class RenamedConcurrentLearning(ConcurrentLearning):
+    """Concurrent learning's equations under another name: a law without a C translation."""
+
+    name = "renamed-concurrent-learning"
+
+
+@pytest.fixture
+def renamed() -> Iterator[None]:
+    saved = dict(LAWS)
+    try:
+        register_law(RenamedConcurrentLearning)
+        yield
+    finally:
+        LAWS.clear()
+        LAWS.update(saved)
+
+
+def test_what_has_no_translation_is_refused_by_name(lesson: ma.Design, renamed) -> None:
+    """The MIT rule (its filters) and a law the C does not translate, named, with the laws
+    that are generated (concurrent learning among them); the several-input concurrent
+    learning never reaches codegen (the design refuses it, tests/test_concurrent_learning.py)."""
+    mit = ma.load_scenario("pc-mrac-siso-mit")
+    with pytest.raises(ScenarioError, match="MIT rule integrates sensitivity filters"):
+        generate_c(mit, sample_period=TS)
+    design = design_with(lesson, {"adaptation.law": RenamedConcurrentLearning.name})
+    with pytest.raises(ScenarioError, match=r"'renamed-concurrent-learning': it has no C trans"):
+        generate_c(design, sample_period=TS)
+    with pytest.raises(ScenarioError, match=r"generated laws: .*concurrent-learning"):
         generate_c(design, sample_period=TS)
 
 

@@ -20,8 +20,9 @@ import sympy
 from .._version import __version__
 from ..design import Design
 from ..matched_inputs import command_symbols
+from .concurrent import concurrent_defines
 from .header import header_text
-from .laws import law_functions
+from .laws import STATE_LAWS, law_calls, law_functions
 from .printing import CPrinter, c_number, helper_functions
 
 __all__ = ["CSource", "emit"]
@@ -41,6 +42,8 @@ class CSource:
         Single precision (``float``) instead of ``double``.
     n_states, n_inputs, n_estimates : int
         Sizes of ``x``, ``r`` / ``u`` and the estimate (all inputs' blocks).
+    n_law_state : int
+        Size of the law's own state (``law`` in the state struct; 0: none).
     """
 
     header: str
@@ -50,6 +53,7 @@ class CSource:
     n_states: int
     n_inputs: int
     n_estimates: int
+    n_law_state: int = 0
 
 
 def _array(values: Sequence[float] | np.ndarray, single: bool) -> str:
@@ -80,7 +84,9 @@ def emit(
     phi_lines = [f"    phi[{j}] = {printer.print(f)};" for j, f in enumerate(plant.regressor)]
     known = list(plant.h) if ni > 1 else [plant.h]
     h_texts = [printer.print(term) for term in known]
-    uses_time = design.time_symbol in printer.symbols
+    stateful = design.law.name in STATE_LAWS  # its post-step records the sample's time
+    law_state0 = inputs.law_state0
+    uses_time = design.time_symbol in printer.symbols or stateful
     hedge = inputs.saturation == SATURATION["hedge"]
     freeze = inputs.saturation == SATURATION["freeze"]
     clip = bool(np.isfinite(inputs.limit))
@@ -108,6 +114,11 @@ def emit(
         data.append(
             f"static const {real} {up}_LAW[{law_params.size}] = {_array(law_params, single)};"
         )
+    if stateful:
+        data.append(
+            f"static const {real} {up}_LAW_STATE0[{law_state0.size}] = "
+            f"{_array(law_state0, single)};"
+        )
     if hedge:
         data.append(f"static const {real} {up}_BH[{n * ni}] = {_array(inputs.Bh, single)};")
     if clip:
@@ -126,6 +137,7 @@ def emit(
         f"#define {up}_N {n}",
         f"#define {up}_NI {ni}",
         f"#define {up}_NP {w}",
+        *(concurrent_defines(up, single) if stateful else []),
         "",
         *data,
         "",
@@ -149,17 +161,14 @@ def emit(
     lines += law_functions(design.law.name, prefix, single=single)
     lines += _controller(prefix, real, ni, zero)
     lines += _clip(prefix, real, clip)
-    lines += _api(prefix, up)
+    lines += _api(prefix, up, stateful)
     lines += _step(prefix, real, up, ni, hedge=hedge, freeze=freeze, uses_time=uses_time, zero=zero)
-    source = "\n".join(lines).replace("LAW_POST_CALL", _post_call(design, prefix)) + "\n"
-    header = header_text(design, prefix, real, up, n, ni, w, ts, notes)
-    return CSource(header, source, prefix, single, n, ni, w * ni)
-
-
-def _post_call(design: Design, prefix: str) -> str:
-    from .laws import C_LAWS
-
-    return "" if C_LAWS[design.law.name][1] is None else f"{prefix}_law_post(th);"
+    update_call, post_call = law_calls(design.law.name, prefix, "sigma" if ni == 1 else "sigma[c]")
+    source = "\n".join(lines).replace("LAW_UPDATE_CALL", update_call)
+    source = source.replace("LAW_POST_CALL", post_call) + "\n"
+    size = law_state0.size if stateful else 0
+    header = header_text(design, prefix, real, up, n, ni, w, ts, notes, size)
+    return CSource(header, source, prefix, single, n, ni, w * ni, size)
 
 
 def _controller(prefix: str, real: str, ni: int, zero: str) -> list[str]:
@@ -168,11 +177,14 @@ def _controller(prefix: str, real: str, ni: int, zero: str) -> list[str]:
     if ni == 1:
         return [
             f"static {real} {prefix}_controller(const {real} *x, const {real} *r, {real} t, "
-            f"const {real} *xm, const {real} *th, {real} *phi, {real} *e, {real} *sigma)",
+            f"const {real} *xm, const {real} *th, {real} *phi, {real} *e, {real} *sigma, "
+            f"{real} *h)",
             "{",
             "    int i, j;",
             f"    {real} s = {zero};",
-            f"    {real} u_cmd = {up}_KR * r[0] - {prefix}_regressor(x, r, t, phi);",
+            f"    {real} u_cmd;",
+            f"    *h = {prefix}_regressor(x, r, t, phi);",
+            f"    u_cmd = {up}_KR * r[0] - *h;",
             f"    for (i = 0; i < {up}_N; ++i) {{",
             "        e[i] = x[i] - xm[i];",
             f"        s += e[i] * {up}_PB[i];",
@@ -224,7 +236,7 @@ def _clip(prefix: str, real: str, clip: bool) -> list[str]:
     return [f"static {real} {prefix}_clip({real} v)", "{", body, "}", ""]
 
 
-def _api(prefix: str, up: str) -> list[str]:
+def _api(prefix: str, up: str, stateful: bool) -> list[str]:
     return [
         f"size_t {prefix}_state_size(void)",
         "{",
@@ -243,6 +255,15 @@ def _api(prefix: str, up: str) -> list[str]:
         f"    for (i = 0; i < {up}_NI; ++i) {{",
         "        s->u[i] = 0;",
         "    }",
+        *(
+            [
+                f"    for (i = 0; i < {up}_LAW_STATE_SIZE; ++i) {{",
+                f"        s->law[i] = {up}_LAW_STATE0[i];",
+                "    }",
+            ]
+            if stateful
+            else []
+        ),
         "    s->k = 0;",
         "}",
         "",
@@ -283,17 +304,18 @@ def _step(
     if ni == 1:
         freeze_test = " && !(v != u_cmd)" if freeze else ""
         lines += [
-            f"    {real} sigma, sigma_after, u_cmd, v;",
-            "    u_cmd = " + f"{prefix}_controller(x, r, t, s->xm, s->theta, phi, e, &sigma);",
+            f"    {real} sigma, sigma_after, u_cmd, v, h;",
+            "    u_cmd = " + f"{prefix}_controller(x, r, t, s->xm, s->theta, phi, e, &sigma, &h);",
             f"    v = {prefix}_clip(u_cmd);",
             f"    if (adapt{freeze_test}) {{",
             f"        {real} *th = s->theta;",
-            f"        {prefix}_law_update(th, phi, e, sigma, thdot);",
+            "        LAW_UPDATE_CALL",
             f"        for (j = 0; j < {up}_NP; ++j) {{",
             f"            th[j] += {up}_TS * thdot[j];",
             "        }",
             "        LAW_POST_CALL",
-            f"        u_cmd = {prefix}_controller(x, r, t, s->xm, s->theta, phi, e, &sigma_after);",
+            f"        u_cmd = {prefix}_controller(x, r, t, s->xm, s->theta, phi, e, &sigma_after, "
+            "&h);",
             f"        v = {prefix}_clip(u_cmd);",
             "    }",
             "    u[0] = v;",
@@ -320,7 +342,7 @@ def _step(
             f"        for (c = 0; c < {up}_NI; ++c) {{",
             f"            {real} *th = s->theta + c * {up}_NP;",
             *([freeze_test] if freeze else []),
-            f"            {prefix}_law_update(th, phi, e, sigma[c], thdot);",
+            "            LAW_UPDATE_CALL",
             f"            for (j = 0; j < {up}_NP; ++j) {{",
             f"                th[j] += {up}_TS * thdot[j];",
             "            }",

@@ -20,7 +20,7 @@ from ..design import Design
 from ..exceptions import ScenarioError
 from ..io import write_text_atomically
 from .emit import CSource, emit
-from .laws import check_law
+from .laws import STATE_LAWS, check_law
 
 __all__ = ["check_prefix", "codegen_design", "generate_c", "write_c"]
 
@@ -102,10 +102,14 @@ def codegen_design(design: Design, sample_period: float | None = None) -> Design
 
 def _check_features(design: Design) -> None:
     check_law(design)
-    if design.law.state_size(design.plant.n_states, design.plant.channel_width):
+    law, plant = design.law, design.plant
+    if law.state_size(plant.n_states, plant.channel_width) and (
+        law.name not in STATE_LAWS or plant.n_inputs > 1
+    ):
         raise ScenarioError(
-            f"adaptation.law: codegen cannot generate law {design.law.name!r}: it keeps a "
-            "state of its own"
+            f"adaptation.law: codegen cannot generate law {law.name!r}: it keeps a state of "
+            "its own that the C does not translate"
+            + (f" with {plant.n_inputs} inputs" if law.name in STATE_LAWS else "")
         )
 
 
@@ -133,8 +137,8 @@ def generate_c(
     Raises
     ------
     ScenarioError
-        Naming the setting that cannot be generated: the law (the MIT rule, concurrent learning,
-        a law without a C translation), ``simulation.method`` without a sample period, the
+        Naming the setting that cannot be generated: the law (the MIT rule, a law without a
+        C translation), ``simulation.method`` without a sample period, the
         prefix.
     """
     check_prefix(prefix)

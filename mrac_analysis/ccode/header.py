@@ -20,7 +20,9 @@ def header_text(
     w: int,
     ts: float,
     notes: Sequence[str],
+    law_size: int = 0,
 ) -> str:
+    """The header's text; ``law_size`` is the length of the law's own state (0: none)."""
     plant = design.plant
     form = "direct (kx, kr estimated)" if plant.is_direct else "known input gain"
     law = design.law.describe() if hasattr(design.law, "describe") else design.law.name
@@ -38,6 +40,12 @@ def header_text(
         f"{prefix}_step(s, x, r, adapt, u): one sample t_k, as the library's sampled simulation",
         '(simulation.method = "sampled") with simulation.reference_model = "discrete" runs it:',
         "read x_k and r_k; e = x_k - xm_k; update the estimates by forward Euler over Ts",
+        *(
+            ["and the law's own state by its post-step (the sample recorded, the history stack,"]
+            if law_size
+            else []
+        ),
+        *(["its running sums and mu updated, as the kernel's post_step does)"] if law_size else []),
         "(skipped when adapt == 0"
         + (", and for an input saturated under 'freeze'" if mode == "freeze" else "")
         + "); compute u_k with the new estimates",
@@ -48,6 +56,16 @@ def header_text(
         "The C cannot integrate a continuous reference model: this code always carries the",
         'discrete one, and equals the scenario run with reference_model = "discrete".',
         f"x: {n} states; r: {ni} command(s); u: {ni} control(s). No heap, no globals.",
+        *(
+            [
+                f"law: the law's own state ({law_size} numbers, laid out as",
+                "mrac_analysis.laws.concurrent_state.StateLayout: [count, samples seen, ring",
+                "head, events, lambda_min(S), time of the last event, mu], S, v, the last",
+                "candidate, the stack, the ring of past samples, a work matrix).",
+            ]
+            if law_size
+            else []
+        ),
         *notes,
     ]
     body = "\n".join(f" * {line}".rstrip() for line in comment)
@@ -55,13 +73,16 @@ def header_text(
     return (
         f"/*\n{body}\n */\n#ifndef {guard}\n#define {guard}\n\n#include <stddef.h>\n\n"
         f"#define {up}_N_STATES {n}\n#define {up}_N_INPUTS {ni}\n"
-        f"#define {up}_N_ESTIMATES {w * ni}\n\n"
+        f"#define {up}_N_ESTIMATES {w * ni}\n"
+        + (f"#define {up}_LAW_STATE_SIZE {law_size}\n" if law_size else "")
+        + "\n"
         f"typedef struct {prefix}_state {prefix}_state; /* reference model, estimates, held u */\n"
         f"struct {prefix}_state {{\n"
         f"    {real} xm[{n}];     /* the reference model at the next sample */\n"
         f"    {real} theta[{w * ni}];  /* the estimates, input c's block at c*{w} */\n"
         f"    {real} u[{ni}];      /* the control held since the last sample */\n"
-        "    unsigned long k;  /* samples taken */\n"
+        + (f"    {real} law[{law_size}];  /* the law's own state */\n" if law_size else "")
+        + "    unsigned long k;  /* samples taken */\n"
         "};\n\n"
         f"size_t {prefix}_state_size(void);\n"
         f"void {prefix}_init({prefix}_state *s); /* the scenario's initial estimates and xm(0) */\n"

@@ -4,10 +4,12 @@ estimator takes the kernel's floating-point steps.
 
 A law's C reads its packed options (:meth:`~mrac_analysis.laws.AdaptiveLaw.pack`) from the
 ``static const`` array ``<PREFIX>_LAW`` and the adaptation gain from ``<PREFIX>_GAMMA``; the
-names below are placeholders (``REAL``, ``P_``) filled in by :func:`law_functions`. A law
-without a translation here (the MIT rule's filters, concurrent learning's memory, a plugin
-law) is refused by name (:func:`check_law`): adding one is a new entry of :data:`C_LAWS` and
-an equivalence test.
+names below are placeholders (``REAL``, ``P_``) filled in by :func:`law_functions`. A law with
+a state of its own (concurrent learning: :data:`STATE_LAWS`, its C in :mod:`.concurrent`)
+reads it from the controller's state in its update and changes it in its post-step, which also
+sees the sample (:func:`law_calls`). A law without a translation here (the MIT rule's filters,
+a plugin law) is refused by name (:func:`check_law`): adding one is a new entry of
+:data:`C_LAWS` (or :data:`STATE_LAWS`) and an equivalence test.
 """
 
 from __future__ import annotations
@@ -16,11 +18,13 @@ import re
 from typing import TYPE_CHECKING
 
 from ..exceptions import ScenarioError
+from .concurrent import CONCURRENT_POST, CONCURRENT_UPDATE
+from .printing import c_number
 
 if TYPE_CHECKING:
     from ..design import Design
 
-__all__ = ["C_LAWS", "check_law", "law_functions"]
+__all__ = ["C_LAWS", "STATE_LAWS", "check_law", "law_calls", "law_functions"]
 
 # out = (Gamma phi) scale, the gradient direction (laws._kernels.gamma_phi).
 _GAMMA_PHI = """    for (i = 0; i < P_NP; ++i) {
@@ -211,39 +215,58 @@ C_LAWS: dict[str, tuple[str, str | None]] = {
 }
 """Law name -> (C body of its update, C body of its post-step or None)."""
 
+STATE_LAWS: dict[str, tuple[str, str]] = {
+    "concurrent-learning": (CONCURRENT_UPDATE, CONCURRENT_POST),
+}
+"""Law with a state of its own -> (C body of its update, C body of its post-step): the update
+also reads the state ``st``, the post-step also sees the sample ``t, x, u, h, phi``."""
+
 _REFUSED = {
     "mit": "the MIT rule integrates sensitivity filters with the plant (continuous states the "
     "sampled controller does not carry)",
-    "concurrent-learning": "concurrent learning keeps a history stack of recorded samples",
 }
 
 
 def check_law(design: Design) -> None:
     """Raise ScenarioError naming ``adaptation.law`` unless its C translation exists."""
     name = design.law.name
-    if name in C_LAWS and not design.law.filters:
+    if (name in C_LAWS or name in STATE_LAWS) and not design.law.filters:
         return
     why = _REFUSED.get(name, "it has no C translation in mrac_analysis.ccode.laws")
     raise ScenarioError(
         f"adaptation.law: codegen cannot generate law {name!r}: {why}; generated laws: "
-        f"{', '.join(C_LAWS)}"
+        f"{', '.join([*C_LAWS, *STATE_LAWS])}"
     )
 
 
-_PLACEHOLDER = re.compile(r"\bP_(NP|N|LAW|GAMMA)\b")
+def law_calls(name: str, prefix: str, sigma: str) -> tuple[str, str]:
+    """The C statements calling law ``name``'s update (into ``thdot``) and post-step (``""``
+    without one) in ``<prefix>_step``, where the sample is ``t, x, phi, e``, ``sigma``, the
+    control ``v`` computed before the update, ``h`` and the estimate ``th``."""
+    update = f"{prefix}_law_update(th, phi, e, {sigma}, thdot);"
+    if name in STATE_LAWS:
+        update = f"{prefix}_law_update(th, phi, e, {sigma}, s->law, thdot);"
+        return update, f"{prefix}_law_post(t, x, v, h, phi, th, s->law);"
+    return update, "" if C_LAWS[name][1] is None else f"{prefix}_law_post(th);"
+
+
+_PLACEHOLDER = re.compile(r"\bP_(NP|N|LAW|GAMMA|TS)\b")
 _LITERAL = re.compile(r"(?<![\w.])(\d+\.\d+)(?![\w.])")
 
 
 def law_functions(name: str, prefix: str, *, single: bool) -> list[str]:
     """The static C functions ``<prefix>_law_update`` (and ``<prefix>_law_post`` for a law
     with a post-step) of law ``name``."""
-    update, post = C_LAWS[name]
+    stateful = name in STATE_LAWS
+    update, post = STATE_LAWS[name] if stateful else C_LAWS[name]
     real = "float" if single else "double"
     upper = prefix.upper()
     shrink = 1.0 - 4.0 * (1.1920928955078125e-07 if single else 2.220446049250313e-16)
 
     def fill(text: str) -> str:
         text = _PLACEHOLDER.sub(lambda hit: f"{upper}_{hit.group(1)}", text)
+        text = re.sub(r"\bCL_", f"{upper}_CL_", text)
+        text = text.replace("TINY", c_number(1e-15, single))
         text = text.replace("REAL", real).replace("SHRINK", repr(shrink))
         text = text.replace("SQRT(", "sqrtf(" if single else "sqrt(")
         text = text.replace("FABS(", "fabsf(" if single else "fabs(")
@@ -251,15 +274,22 @@ def law_functions(name: str, prefix: str, *, single: bool) -> list[str]:
             text = _LITERAL.sub(lambda hit: hit.group(1) + "f", text)
         return text
 
+    state = f"const {real} *st, " if stateful else ""
     lines = [
         f"static void {prefix}_law_update(const {real} *th, const {real} *phi, "
-        f"const {real} *e, {real} sigma, {real} *out)",
+        f"const {real} *e, {real} sigma, {state}{real} *out)",
         "{",
         *fill(update).rstrip("\n").split("\n"),
         "}",
         "",
     ]
+    if stateful:
+        lines.append(
+            f"static void {prefix}_law_post({real} t, const {real} *x, {real} u, {real} h, "
+            f"const {real} *phi, {real} *th, {real} *st)"
+        )
+    elif post is not None:
+        lines.append(f"static void {prefix}_law_post({real} *th)")
     if post is not None:
-        lines += [f"static void {prefix}_law_post({real} *th)", "{"]
-        lines += [*fill(post).rstrip("\n").split("\n"), "}", ""]
+        lines += ["{", *fill(post).rstrip("\n").split("\n"), "}", ""]
     return lines

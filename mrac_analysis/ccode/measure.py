@@ -17,6 +17,7 @@ import subprocess
 import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -29,6 +30,7 @@ from .emit import CSource
 __all__ = [
     "C_FLAGS",
     "Controller",
+    "Replay",
     "SampleRecords",
     "c_compiler",
     "compile_c",
@@ -78,11 +80,14 @@ class Controller:
         self.code = code
         self.dtype = np.float32 if code.single else np.float64
 
+        law = [("law", real * code.n_law_state)] if code.n_law_state else []
+
         class State(ctypes.Structure):
             _fields_ = [
                 ("xm", real * code.n_states),
                 ("theta", real * code.n_estimates),
                 ("u", real * code.n_inputs),
+                *law,
                 ("k", ctypes.c_ulong),
             ]
 
@@ -123,6 +128,13 @@ class Controller:
     @property
     def xm(self) -> np.ndarray:
         return np.array(self.state.xm[:], dtype=np.float64)
+
+    @property
+    def law_state(self) -> np.ndarray:
+        """The law's own state (empty for a law without one)."""
+        if not self.code.n_law_state:
+            return np.zeros(0)
+        return np.array(self.state.law[:], dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -172,19 +184,31 @@ def sample_records(design: Design) -> SampleRecords:
     )
 
 
-def replay(controller: Controller, records: SampleRecords) -> tuple[Float2D, Float2D, Float2D]:
-    """Drive ``controller`` with the records' ``x_k``, ``r_k``: ``u_k``, the estimates after
-    each step and the ``xm[k]`` each step read."""
+class Replay(NamedTuple):
+    """What the C controller computed at each sample: ``u_k``, the estimates after the step,
+    the ``xm[k]`` the step read and the law's own state after the step (no columns for a
+    law without one)."""
+
+    u: Float2D
+    theta: Float2D
+    xm: Float2D
+    law: Float2D
+
+
+def replay(controller: Controller, records: SampleRecords) -> Replay:
+    """Drive ``controller`` with the records' ``x_k``, ``r_k`` (:class:`Replay`)."""
     controller.init()
     count = records.t.shape[0]
     u = np.empty((count, controller.code.n_inputs))
     theta = np.empty((count, controller.code.n_estimates))
     xm = np.empty((count, controller.code.n_states))
+    law = np.empty((count, controller.code.n_law_state))
     for k in range(count):
         xm[k] = controller.xm
         u[k] = controller.step(records.x[k], records.r[k])
         theta[k] = controller.theta
-    return u, theta, xm
+        law[k] = controller.law_state
+    return Replay(u, theta, xm, law)
 
 
 def _relative(a: np.ndarray, b: np.ndarray) -> float:
@@ -204,7 +228,7 @@ def float_error_notes(design: Design, double: CSource, single: CSource) -> list[
             sub = Path(folder) / ("float" if code.single else "double")
             sub.mkdir()
             results.append(replay(Controller(compile_c(code, sub), code), records))
-    (u_d, th_d, _), (u_f, th_f, _) = results
+    (u_d, th_d, _, _), (u_f, th_f, _, _) = results
     return [
         "",
         "Single precision, measured against the double-precision controller on the",
