@@ -4,7 +4,10 @@ For a few scenarios it generates the C (``mrac_analysis.ccode.generate_c``, samp
 compiles it with a small timing harness (``cc -O2``, the strict flags of
 ``mrac_analysis.ccode.measure.C_FLAGS``), and times ``calls`` steps on a state that moves (a
 slow sinusoid, so branches and libm see varying inputs), ``rounds`` times; prints the median and
-the range in nanoseconds per call, double and ``--float``.
+the range in nanoseconds per call, double and ``--float``, and the 99.99th percentile of single
+calls (each call timed on its own in a second pass, clock reads included; not the maximum,
+which the machine's interrupts set): a concurrent-learning step that replaces a stack point runs
+``stack_size + 1`` Jacobi eigenvalue solves, the slow step a real-time budget must allow for.
 
     PYTHONPATH=$PWD .venv/bin/python benchmarks/bench_codegen.py [--calls 1000000] [--rounds 5]
 """
@@ -28,15 +31,29 @@ CASES = {
         "robust-variants",
         {"adaptation.law": "projection", "adaptation.bound": 2.0},
     ),
+    "lesson-18-2 (concurrent learning)": ("lesson-18-2", {"adaptation.law": "concurrent-learning"}),
     "wing-rock-direct (gradient, direct form)": ("wing-rock-direct", {}),
+    "wing-rock-direct (concurrent learning, direct form)": (
+        "wing-rock-direct",
+        {"adaptation.law": "concurrent-learning", "adaptation.gamma_c": 0.3},
+    ),
     "aircraft-lateral-direct (two inputs)": ("aircraft-lateral-direct", {}),
 }
 
 HARNESS = r"""
 #include <stdio.h>
+#include <stdlib.h>
 #include <math.h>
 #include <time.h>
 #include "PREFIX.h"
+
+static float per_call[CALLS];
+
+static int by_value(const void *a, const void *b)
+{
+    float x = *(const float *)a, y = *(const float *)b;
+    return (x > y) - (x < y);
+}
 
 int main(void)
 {
@@ -60,6 +77,24 @@ int main(void)
     }
     clock_gettime(CLOCK_MONOTONIC, &b);
     printf("%.3f\n", ((b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec)) / (double)calls);
+    PREFIX_init(&s);
+    for (k = 0; k < calls; ++k) {
+        double ns;
+        for (i = 0; i < PREFIX_UP_N_STATES; ++i) {
+            x[i] = (REAL)(0.5 * sin(1e-4 * (double)k + i));
+        }
+        for (i = 0; i < PREFIX_UP_N_INPUTS; ++i) {
+            r[i] = (REAL)(0.3 * cos(1e-4 * (double)k + i));
+        }
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        PREFIX_step(&s, x, r, 1, u);
+        clock_gettime(CLOCK_MONOTONIC, &b);
+        sink += u[0];
+        ns = (b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec);
+        per_call[k] = (float)ns;
+    }
+    qsort(per_call, (size_t)calls, sizeof(float), by_value);
+    printf("%.0f\n", per_call[calls - calls / 10000 - 1]);
     return sink != sink;
 }
 """
@@ -91,8 +126,8 @@ def main() -> None:
     args = parser.parse_args()
     if c_compiler() is None:
         raise SystemExit("no C compiler (cc or $CC)")
-    print("| scenario | precision | ns per step (median, min-max) |")
-    print("|---|---|---|")
+    print("| scenario | precision | ns per step (median, min-max) | 99.99 % of calls within (ns) |")
+    print("|---|---|---|---|")
     for label, (name, changes) in CASES.items():
         design = design_with(ma.load_scenario(name), changes) if changes else ma.load_scenario(name)
         for single in (False, True):
@@ -103,14 +138,16 @@ def main() -> None:
                 (root / f"{code.prefix}.c").write_text(code.source)
                 timed = _build(root, code, HARNESS, "timed", args.calls)
                 empty = _build(root, code, EMPTY, "empty", args.calls)
-                times = []
+                times, worst = [], []
                 for _ in range(args.rounds):
-                    full = float(subprocess.run([timed], capture_output=True, text=True).stdout)
-                    base = float(subprocess.run([empty], capture_output=True, text=True).stdout)
-                    times.append(full - base)
+                    full = subprocess.run([timed], capture_output=True, text=True).stdout.split()
+                    base = subprocess.run([empty], capture_output=True, text=True).stdout.split()
+                    times.append(float(full[0]) - float(base[0]))
+                    worst.append(float(full[1]))
             print(
                 f"| {label} | {'float' if single else 'double'} | "
-                f"{statistics.median(times):.0f} ({min(times):.0f}-{max(times):.0f}) |"
+                f"{statistics.median(times):.0f} ({min(times):.0f}-{max(times):.0f}) | "
+                f"{statistics.median(worst):.0f} |"
             )
 
 

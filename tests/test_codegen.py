@@ -297,8 +297,11 @@ def test_adapt_zero_holds_the_estimates(tmp_path) -> None:
 
 
 @needs_cc
-def test_single_precision_states_its_measured_error(tmp_path) -> None:
-    design = case_design("lesson-gradient")
+@pytest.mark.parametrize(
+    "case", ["lesson-gradient", pytest.param("lesson-concurrent", marks=pytest.mark.slow)]
+)
+def test_single_precision_states_its_measured_error(case: str, tmp_path) -> None:
+    design = case_design(case)
     code = generate_c(design, sample_period=TS, single=True)
     stated = re.search(r"max \|u_float - u_double\| / max \|u_double\|\s+= (\S+)", code.header)
     assert stated is not None, code.header
