@@ -119,8 +119,8 @@ CASES: dict[str, tuple[str, dict[str, Any]]] = {
     ),
     # Concurrent learning: estimated derivatives (default options); the oracle's exact xdot with
     # a small stack; the other options with the exact projection ball binding and freeze; the
-    # direct form (gamma_c = 0.3: the default 1 diverges there, docs/laws.md) estimating mu;
-    # a known h.
+    # direct form (gamma_c = 0.3: the default 1 diverges there, docs/laws.md) estimating mu
+    # (with the oracle, at gamma_mu = 2); a known h.
     "lesson-concurrent": ("lesson-18-2", CL),
     "lesson-concurrent-exact": (
         "lesson-18-2",
@@ -141,7 +141,7 @@ CASES: dict[str, tuple[str, dict[str, Any]]] = {
     "wing-rock-direct-concurrent": ("wing-rock-direct", {**CL, "adaptation.gamma_c": 0.3}),
     "wing-rock-direct-concurrent-exact": (
         "wing-rock-direct",
-        {**CL, "adaptation.gamma_c": 0.3, "adaptation.xdot": "exact"},
+        {**CL, "adaptation.gamma_c": 0.3, "adaptation.xdot": "exact", "adaptation.gamma_mu": 2.0},
     ),
     "known-h-concurrent": ("lesson-known-h", CL),
     "aircraft-lateral-direct": ("aircraft-lateral-direct", {}),
@@ -207,8 +207,8 @@ def _check_the_law_state(target: ma.Design, law: np.ndarray, theta: np.ndarray) 
     """The C law's own state against stack_history's replay of the law's post_step over the
     library's run. The replay rebuilds the control the law saw from the record (u_cmd plus
     the update's change, rounded differently from the kernel's), so it is an independent
-    reference equal to rounding: 1e-12 relative (measured: 0 for the stack's sums and
-    lambda_min, up to 2.3e-15 for mu)."""
+    reference equal to rounding: 1e-12 relative (measured at most 9.4e-16 for S, 6.6e-16 for v,
+    6.1e-15 for lambda_min, 4.3e-15 for mu; the events and the stack size equal)."""
     history = stack_history(target, ma.simulate(target))
     stack = history.stack
     assert law[-1, H_COUNT] == stack.phi.shape[0] > 0
@@ -317,8 +317,9 @@ def test_single_precision_states_its_measured_error(case: str, tmp_path) -> None
     assert "float" in code.source and "double" not in code.source
 
 
-def test_the_code_is_self_contained() -> None:
-    code = generate_c(case_design("robust-projection"), sample_period=TS)
+@pytest.mark.parametrize("case", ["robust-projection", "wing-rock-direct-concurrent"])
+def test_the_code_is_self_contained(case: str) -> None:
+    code = generate_c(case_design(case), sample_period=TS)
     includes = re.findall(r"#include\s+(\S+)", code.source)
     assert includes == ["<math.h>", '"mrac.h"']
     assert re.findall(r"#include\s+(\S+)", code.header) == ["<stddef.h>"]
@@ -326,7 +327,7 @@ def test_the_code_is_self_contained() -> None:
     for line in code.source.splitlines():  # file scope: constants and functions only
         if line.startswith("static ") and "(" not in line:
             assert line.startswith("static const "), line
-    assert "mrac_law_post" in code.source  # the projection's exact post-step is generated
+    assert "mrac_law_post" in code.source  # the exact projection's / the stack's post-step
 
 
 def test_prefix_names_everything() -> None:
