@@ -16,9 +16,14 @@ RK4_NODES = (0.0, 0.5, 0.5, 1.0)
 RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
-    """The closed loop: integrate ``n_steps`` fixed steps from ``z0``.
+# K_COMMAND_TABLE: the command may come from a table of its values at the grid's stage times
+# (``command_table`` in _kernel_entries.py: one input, no jumps), shared by a batch's members.
+K_COMMAND_TABLE = N_INPUTS == 1 and not K_CMD_JUMPS
+
+
+@njit(error_model="numpy")
+def closed_loop(table, RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
+    """The closed loop (``run``): integrate ``n_steps`` fixed steps from ``z0``.
 
     Every ``record_every``-th sample and the last go to ``rec_t`` / ``rec_z``
     (``[x, xm, thetahat]``) / ``rec_aux`` (the ``AUX_*`` columns); returns the number of
@@ -29,6 +34,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
 
     ``method``, ``saturation``, ``has_noise``, ``actuator_dynamics`` must match the structure
     compiled in (``K_SAMPLED``, ``K_SAT_MODE``, ``K_HAS_NOISE``, ``K_ACTUATOR``): checked only.
+    ``table`` is empty or ``command_table``'s (the same values, read instead of computed).
     """
     if (
         (method == METHOD_SAMPLED) != K_SAMPLED
@@ -78,6 +84,7 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
     # The command is reused when its time repeats bitwise (RK4 evaluates the midpoint twice,
     # and a step's end is often exactly the next step's start).
     t_memo = np.nan
+    use_table = K_COMMAND_TABLE and table.shape[0] > 0
     r_memo = command(0.0)  # typed as the command (a tuple with several inputs)
     r_held = r_memo  # K_DISCRETE_REF: the last sample's command
     # K_CMD_JUMPS: the command jumps at the grid steps jump_steps (sorted): the step that ends
@@ -122,6 +129,8 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
         if starts_on_jump:
             r_memo = command(t + jump_shift)
             t_memo = t
+        elif K_COMMAND_TABLE and use_table:
+            r_memo = table[k, 0]
         elif t != t_memo:
             r_memo = command(t)
             t_memo = t
@@ -262,6 +271,8 @@ def run(RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                     ztmp[i] = z[i] + step * kd[i]
                 if K_CMD_JUMPS and ends_on_jump and s == 3:
                     r_stage = command(ts_stage - jump_shift)
+                elif K_COMMAND_TABLE and use_table:
+                    r_stage = table[k, 1 if s < 3 else 2]
                 else:
                     if ts_stage != t_memo:
                         r_memo = command(ts_stage)
