@@ -3,10 +3,10 @@
 
 Never imported on its own: the generated module first defines the model functions printed from
 the symbolic plant, binds the law as ``law_update`` / ``law_post``, appends
-``_kernel_control.py``, then this text (:func:`run`, the closed loop written once for single runs
-and batches: control, plant, reference model, estimator by RK4 or sampled at ``Ts``, the law's
-``post_step``), then ``_kernel_entries.py``. Why it is shaped this way: "The closed loop's shape"
-in docs/architecture.md.
+``_kernel_control.py``, then this text (:func:`closed_loop`, written once for single runs and
+batches: control, plant, reference model, estimator by RK4 or sampled at ``Ts``, the law's
+``post_step``), then ``_kernel_entries.py`` (``run``, batches). Why it is shaped this way:
+"The closed loop's shape" in docs/architecture.md.
 """
 
 # The codes METHOD_* / SAT_*, the record columns AUX_* / N_AUX and the metric indices
@@ -19,6 +19,9 @@ RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
 # K_COMMAND_TABLE: the command may come from a table of its values at the grid's stage times
 # (``command_table`` in _kernel_entries.py: one input, no jumps), shared by a batch's members.
 K_COMMAND_TABLE = N_INPUTS == 1 and not K_CMD_JUMPS
+# K_RECORD_PHI: the control at each step's start computed phi at (z, r, t), the trajectory's
+# phi(x) (one input, RK4, no noise): columns of rec_aux past the AUX_* ones receive it.
+K_RECORD_PHI = N_INPUTS == 1 and not K_SAMPLED and not K_HAS_NOISE
 
 
 @njit(error_model="numpy")
@@ -238,6 +241,9 @@ def closed_loop(table, RUN_INPUTS, rec_t, rec_z, rec_aux, metrics, status):
                 rec_aux[n_rec, AUX_U_CMD] = u_cmd
                 rec_aux[n_rec, AUX_SIGMA] = sigma
                 rec_aux[n_rec, AUX_R] = r
+                if K_RECORD_PHI and rec_aux.shape[1] == N_AUX + p:
+                    for j in range(p):
+                        rec_aux[n_rec, N_AUX + j] = phi[j]
             else:
                 # One column per input for each AUX_* signal, in blocks of N_INPUTS.
                 for c in range(N_INPUTS):

@@ -7,7 +7,7 @@ records lose nothing); this module turns that vector into named quantities.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, fields
 from types import ModuleType
 from typing import Any
 
@@ -53,8 +53,8 @@ class RunMetrics:
     time_saturated: float
 
     def to_dict(self) -> dict[str, float]:
-        """Metrics by name."""
-        return asdict(self)
+        """Metrics by name (floats: no deep copy, which a sweep's rows would pay per run)."""
+        return {field.name: getattr(self, field.name) for field in fields(self)}
 
     def __str__(self) -> str:
         return "\n".join(f"{k:<24}{v:.6g}" for k, v in self.to_dict().items())

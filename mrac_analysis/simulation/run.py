@@ -81,6 +81,7 @@ class RawRun:
     metrics: Float1D
     failed_step: int
     failed_signal: int
+    phi: Float2D | None = None  # phi(x) at the samples, when the kernel recorded it
 
     @property
     def ok(self) -> bool:
@@ -116,7 +117,11 @@ def run_kernel(
     m = args.z0.shape[0]
     rec_t = np.empty(n_rec)
     rec_z = np.empty((n_rec, m))
-    rec_aux = np.empty((n_rec, kernel.N_AUX * getattr(kernel, "N_INPUTS", 1)))
+    width = kernel.N_AUX * getattr(kernel, "N_INPUTS", 1)
+    # A kernel that records phi (K_RECORD_PHI) writes it past the AUX_* columns: the regressor
+    # it has just computed, saving the trajectory a pass over the record.
+    phi_columns = int(kernel.N_PARAMS) if getattr(kernel, "K_RECORD_PHI", False) else 0
+    rec_aux = np.empty((n_rec, width + phi_columns))
     metrics = np.zeros(kernel.N_METRICS)
     status = np.zeros(2, dtype=np.int64)
     buffers = {"rec_t": rec_t, "rec_z": rec_z, "rec_aux": rec_aux, "metrics": metrics}
@@ -126,10 +131,11 @@ def run_kernel(
         kernel=kernel,
         t=rec_t[:count],
         z=rec_z[:count],
-        aux=rec_aux[:count],
+        aux=rec_aux[:count, :width],
         metrics=metrics,
         failed_step=int(status[0]),
         failed_signal=int(status[1]),
+        phi=np.ascontiguousarray(rec_aux[:count, width:]) if phi_columns else None,
     )
 
 
@@ -245,10 +251,12 @@ def trajectory_from_raw(design: Design, raw: RawRun) -> Trajectory:
     k = raw.kernel
     if design.plant.n_inputs > 1:
         return _inputs_trajectory(design, raw)
-    x = np.ascontiguousarray(raw.z[:, :n])
-    phi = np.empty((x.shape[0], p))
-    r = raw.aux[:, k.AUX_R]
-    k.regressor_samples(x, np.ascontiguousarray(r), np.ascontiguousarray(raw.t), phi)
+    phi = raw.phi
+    if phi is None:
+        x = np.ascontiguousarray(raw.z[:, :n])
+        phi = np.empty((x.shape[0], p))
+        r = raw.aux[:, k.AUX_R]
+        k.regressor_samples(x, np.ascontiguousarray(r), np.ascontiguousarray(raw.t), phi)
     plant = design.plant
     estimate = raw.z[:, 2 * n : 2 * n + p]
     direct: dict[str, Any] = {}
