@@ -5,7 +5,8 @@
 * the kernel's ``P`` (scipy, no ``control`` import) is the certificate's ``control.lyap`` ``P``;
 * sweep edits applied to the kernel inputs equal a full ``design_with`` rebuild;
 * the generated model shares the plant's and the regressor's transcendental calls without
-  changing a bit, and a noise of zero standard deviation reproduces the noise-free run.
+  changing a bit, the regressor a run records is its exact replay, and a noise of zero
+  standard deviation reproduces the noise-free run.
 
 No timing here: speed is shown by ``benchmarks/bench_simulation.py``.
 """
@@ -209,6 +210,30 @@ def test_shared_calls_keep_the_generated_model_exact(lesson):
     assert "out[0] = calls[0]" in text
     traj = ma.simulate(lesson)
     np.testing.assert_array_equal(traj.phi[:, 0], np.sin(traj.x[:, 0]))
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [{}, {"simulation.method": "sampled", "simulation.sample_period": 0.01}],
+    ids=["rk4-recorded", "sampled-replayed"],
+)
+def test_the_recorded_regressor_is_the_replayed_one(short_lesson, changes):
+    """The kernel records phi where its control computed it at the sample (K_RECORD_PHI); an
+    exact replay through ``regressor_samples`` over the record is the independent source."""
+    design = design_with(short_lesson, changes)
+    raw = R.run_raw(design)
+    kernel = raw.kernel
+    assert (raw.phi is not None) == (not changes)
+    x = np.ascontiguousarray(raw.z[:, : design.plant.n_states])
+    r = np.ascontiguousarray(raw.aux[:, kernel.AUX_R])
+    replay = np.empty((x.shape[0], design.plant.n_parameters))
+    kernel.regressor_samples(x, r, np.ascontiguousarray(raw.t), replay)
+    traj = ma.simulate(design)
+    np.testing.assert_array_equal(traj.phi, replay)
+    assert traj.phi.flags.c_contiguous
+    if raw.phi is not None:
+        np.testing.assert_array_equal(raw.phi, replay)
+        assert raw.aux.shape[1] == kernel.N_AUX
 
 
 @pytest.mark.parametrize("method", ["rk4", "sampled"])
