@@ -10,6 +10,7 @@ shares the others, and every argument is checked by its name and shape rule.
 
 from __future__ import annotations
 
+import math
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -236,7 +237,11 @@ def _check_array(name: str, value: Any, shape: tuple[int, ...], *, limit: bool =
         )
     if not value.flags.c_contiguous:
         raise ScenarioError(f"kernel input {name}: must be C-contiguous (shape {shape})")
-    # An actuator limit may be inf (none) but must be > 0; everything else is finite.
+    # An actuator limit may be inf (none) but must be > 0; everything else is finite. A finite
+    # sum has only finite entries (one reduction, a third of the mask's cost on these small
+    # arrays); an infinite one (a bad entry, or an overflow) is looked at entry by entry.
+    if not limit and math.isfinite(value.sum()):
+        return
     bad = (np.isnan(value) | (value <= 0)) if limit else ~np.isfinite(value)
     if np.any(bad):
         first = tuple(int(i) for i in np.argwhere(bad)[0])
