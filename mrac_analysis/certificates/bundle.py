@@ -3,6 +3,7 @@ stores as ``certificates.json``."""
 
 from __future__ import annotations
 
+import contextlib
 import platform
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
@@ -13,6 +14,7 @@ import numpy as np
 
 from ..limits import check_certificate_dimension, check_excitation
 from .base import Certificate, to_jsonable
+from .control_process import ControlLyapProcess
 from .decrease import DECREASE, DecreaseCertificate
 from .excitation import EXCITATION, ExcitationCertificate
 from .lmi import LMI, LMICertificate
@@ -227,6 +229,7 @@ def certify(
     solver: str | None = None,
     pe_window: float | None = None,
     trajectory: Trajectory | None = None,
+    control_process: bool = False,
 ) -> CertificateSet:
     """Compute every certificate of ``design``.
 
@@ -239,6 +242,12 @@ def certify(
         PE window length ``T`` in seconds; scanned automatically when omitted.
     trajectory : Trajectory, optional
         The nominal run, if already simulated (otherwise simulated here).
+    control_process : bool
+        Compute the Lyapunov certificate's ``control.lyap`` cross-check in a process started
+        at once (:class:`~.control_process.ControlLyapProcess`), which imports python-control
+        on another core while this one simulates (what ``mrac-analysis certify`` does); the
+        results are the same either way. The Lyapunov certificate is then computed last (it
+        is still listed first).
     """
     from ..simulation import simulate
 
@@ -248,13 +257,23 @@ def certify(
         f"plant.states: {design.plant.n_states} states", design.plant.n_states, limits
     )
     check_excitation(design.simulation.n_recorded, design.plant.n_parameters, limits)
-    run = simulate(design) if trajectory is None else trajectory
-    context = CertifyContext(design=design, run=run, solver=solver, pe_window=pe_window)
-    kinds = tuple(k for k in CERTIFICATES.values() if k.applies is None or k.applies(design))
+    with contextlib.ExitStack() as stack:
+        control_lyap = stack.enter_context(ControlLyapProcess()) if control_process else None
+        run = simulate(design) if trajectory is None else trajectory
+        context = CertifyContext(
+            design=design,
+            run=run,
+            solver=solver,
+            pe_window=pe_window,
+            control_lyap=control_lyap,
+        )
+        kinds = tuple(k for k in CERTIFICATES.values() if k.applies is None or k.applies(design))
+        # The certificates are independent of each other, so the one that may wait for the
+        # worker goes last; the set keeps the registration order.
+        order = sorted(kinds, key=lambda k: control_process and k.name == LYAPUNOV.name)
+        computed = {kind.name: kind.compute(context) for kind in order}
     return CertificateSet(
-        design=design,
-        certificates={kind.name: kind.compute(context) for kind in kinds},
-        kinds=kinds,
+        design=design, certificates={kind.name: computed[kind.name] for kind in kinds}, kinds=kinds
     )
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import threading
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 from typing import TYPE_CHECKING, Any
@@ -28,6 +29,7 @@ from ..exceptions import CertificateError
 from ..lyapunov_equation import lyapunov_matrix_and_asymmetry
 from ..validation import as_positive_definite
 from .base import Certificate
+from .control_process import control_lyap_here
 from .registry import CertificateKind, CertifyContext
 
 if TYPE_CHECKING:
@@ -192,7 +194,12 @@ def _exact_check(Am: Float2D, Q: Float2D, P: tuple[tuple[Fraction, ...], ...]) -
 
 
 def lyapunov_certificate(
-    Am: ArrayLike, Q: ArrayLike, *, notes: tuple[str, ...] = (), exact: bool = True
+    Am: ArrayLike,
+    Q: ArrayLike,
+    *,
+    notes: tuple[str, ...] = (),
+    exact: bool = True,
+    control_lyap: Callable[[Float2D, Float2D], Float2D] = control_lyap_here,
 ) -> LyapunovCertificate:
     """Solve ``Am^T P + P Am = -Q`` as the simulation does (:func:`lyapunov_matrix`) and verify
     it, with ``control.lyap`` and the independent :func:`vectorised_lyapunov` as cross-checks.
@@ -208,6 +215,9 @@ def lyapunov_certificate(
         Notes carried into the certificate (for instance from scenario validation).
     exact : bool
         Also solve in exact rational arithmetic when the data are rational.
+    control_lyap : callable
+        ``control.lyap`` itself (the default imports python-control here), or its stand-in
+        computing it elsewhere (:class:`~.control_process.ControlLyapProcess`).
 
     Returns
     -------
@@ -297,11 +307,11 @@ def lyapunov_certificate(
     agrees = disagreement <= 1e-9 * max(norm_p, 1.0)
     if not agrees:
         all_notes.append(f"the vectorised solve's P differs from this P by {disagreement:.2e}")
-    import control  # lazy: about a second to import
-
     try:
-        P_control = np.asarray(control.lyap(A.T, Qm), dtype=float)
+        P_control = control_lyap(A.T, Qm)
         control_gap = float(np.abs(0.5 * (P_control + P_control.T) - P).max())
+    except ImportError:  # python-control not installed: an error, not a failed cross-check
+        raise
     except Exception as exc:  # control and scipy raise several types (ValueError, LinAlgError)
         control_gap = math.inf
         all_notes.append(f"control.lyap failed: {exc}")
@@ -345,20 +355,27 @@ def lyapunov_certificate(
     )
 
 
-def design_lyapunov(design: Design) -> LyapunovCertificate:
+def design_lyapunov(
+    design: Design, *, control_lyap: Callable[[Float2D, Float2D], Float2D] = control_lyap_here
+) -> LyapunovCertificate:
     """The Lyapunov certificate of ``design``'s ``Am`` and ``Q`` with its notes, computed once
-    per design (its ``P`` is :attr:`Design.P`, bit for bit)."""
+    per design (its ``P`` is :attr:`Design.P`, bit for bit); ``control_lyap`` as in
+    :func:`lyapunov_certificate`."""
     with _LOCK:
         cached = _BY_DESIGN.get(design)
     if cached is not None:
         return cached
-    certificate = lyapunov_certificate(design.reference.Am, design.Q, notes=design.notes)
+    certificate = lyapunov_certificate(
+        design.reference.Am, design.Q, notes=design.notes, control_lyap=control_lyap
+    )
     with _LOCK:
         return _BY_DESIGN.setdefault(design, certificate)
 
 
 def _from_context(context: CertifyContext) -> LyapunovCertificate:
-    return design_lyapunov(context.design)
+    if context.control_lyap is None:
+        return design_lyapunov(context.design)
+    return design_lyapunov(context.design, control_lyap=context.control_lyap)
 
 
 LYAPUNOV = CertificateKind("lyapunov", "lyapunov", _from_context)

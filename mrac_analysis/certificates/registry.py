@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from .._typing import Float2D
     from ..design import Design
     from ..simulation import Trajectory
     from .base import Certificate
@@ -42,12 +43,16 @@ class CertifyContext:
         The cvxpy solver the user asked for (None: the default, Clarabel).
     pe_window : float or None
         The PE window the user asked for (None: scanned automatically).
+    control_lyap : callable or None
+        Where the Lyapunov certificate's ``control.lyap`` cross-check is computed (None: in
+        this process; see :mod:`.control_process`).
     """
 
     design: Design
     run: Trajectory
     solver: str | None = None
     pe_window: float | None = None
+    control_lyap: Callable[[Float2D, Float2D], Float2D] | None = None
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     design = load_scenario(args.scenario)
     validate_pe_window(args.pe_window, key="--pe-window", simulation=design.simulation)
     try:
-        result = certify(design, solver=args.solver, pe_window=args.pe_window)
+        result = certify(design, solver=args.solver, pe_window=args.pe_window, control_process=True)
     except NonFiniteSimulationError as error:
         return _without_run(design, args, error)
     failed = result.failures(require_pe=args.require_pe)
