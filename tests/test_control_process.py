@@ -1,4 +1,5 @@
-"""control.lyap in a worker process (certificates.control_process): the same answer as here."""
+"""python-control in a worker process (mrac_analysis.control_process): the answers this process
+would compute, bit for bit (exact replay: the same library on the same bits elsewhere)."""
 
 from __future__ import annotations
 
@@ -8,12 +9,15 @@ import pytest
 
 import mrac_analysis as ma
 from mrac_analysis.certificates import certify
-from mrac_analysis.certificates.control_process import (
-    ControlLyapError,
-    ControlLyapProcess,
-    control_lyap_here,
-)
 from mrac_analysis.certificates.lyapunov import lyapunov_certificate
+from mrac_analysis.control_process import (
+    ControlCallError,
+    ControlProcess,
+    control_lyap_here,
+    stability_margins_here,
+)
+from mrac_analysis.margins import ideal_margins
+from mrac_analysis.margins.ideal import _loop_matrices
 
 
 def _matrices() -> tuple[np.ndarray, np.ndarray]:
@@ -24,53 +28,68 @@ def _matrices() -> tuple[np.ndarray, np.ndarray]:
     return A, M @ M.T + 4 * np.eye(4)
 
 
-def test_worker_answers_bit_for_bit():
-    """Exact replay: the same library on the same bits in another process."""
+def test_worker_answers_bit_for_bit(lesson):
     A, Q = _matrices()
-    with ControlLyapProcess() as worker:
-        P = worker(A, Q)
+    loop = _loop_matrices(lesson, 0)
+    with ControlProcess() as worker:
+        P = worker.lyap(A, Q)
+        margins = worker.stability_margins(*loop)
+        P_again = worker.lyap(A, Q)  # one worker answers any number of calls
     np.testing.assert_array_equal(P, np.asarray(control.lyap(A, Q), dtype=float))
+    np.testing.assert_array_equal(P_again, P)
+    expected = control.stability_margins(control.ss(*loop))
+    # assert_array_equal: the phase crossover of a loop without one is nan in both
+    np.testing.assert_array_equal(margins, np.array(expected, dtype=float))
+    np.testing.assert_array_equal(margins, stability_margins_here(*loop))
 
 
 def test_worker_error_reads_as_control_s():
     A, Q = _matrices()
     with pytest.raises(Exception) as here:
         control.lyap(A, Q[:3, :3])
-    with ControlLyapProcess() as worker, pytest.raises(ControlLyapError) as there:
-        worker(A, Q[:3, :3])
-    assert str(there.value) == str(here.value)
+    with ControlProcess() as worker:
+        with pytest.raises(ControlCallError) as there:
+            worker.lyap(A, Q[:3, :3])
+        assert str(there.value) == str(here.value)
+        np.testing.assert_array_equal(worker.lyap(A, Q), control_lyap_here(A, Q))  # still up
 
 
-def test_dead_worker_is_replaced_by_a_solve_here():
+def test_dead_worker_is_replaced_by_calls_here():
     A, Q = _matrices()
-    worker = ControlLyapProcess()
+    worker = ControlProcess()
     assert worker._process is not None
     worker._process.kill()
-    np.testing.assert_array_equal(worker(A, Q), control_lyap_here(A, Q))
-    worker.close()  # asked already: nothing left to end
+    np.testing.assert_array_equal(worker.lyap(A, Q), control_lyap_here(A, Q))
+    assert worker._process is None  # the later calls are made here too
+    np.testing.assert_array_equal(worker.lyap(A, Q), control_lyap_here(A, Q))
 
 
-def test_unasked_worker_is_ended():
-    worker = ControlLyapProcess()
+def test_closed_worker_has_ended():
+    worker = ControlProcess()
     process = worker._process
     assert process is not None
     worker.close()
     assert process.returncode is not None
 
 
-def test_certificate_with_the_worker_is_the_same(lesson):
-    here = lyapunov_certificate(lesson.reference.Am, lesson.Q)
-    with ControlLyapProcess() as worker:
-        there = lyapunov_certificate(lesson.reference.Am, lesson.Q, control_lyap=worker)
-        assert worker._process is None  # it was asked
-    assert there.to_dict() == here.to_dict()
-
-
-def test_certify_with_a_control_process_is_the_same(lesson, lesson_run):
+def test_certificates_and_margins_with_the_worker_are_the_same(lesson, lesson_run):
     here = certify(lesson, trajectory=lesson_run).to_dict()
     # A design of its own: the Lyapunov certificate is cached per design, and this one must
     # be computed with the worker.
     fresh = ma.load_scenario()
-    there = certify(fresh, trajectory=lesson_run, control_process=True).to_dict()
+    with ControlProcess() as worker:
+        there = certify(fresh, trajectory=lesson_run, control_process=worker).to_dict()
+        ideal_there = ideal_margins(lesson, control=worker)
     assert there == here
     assert list(there) == list(here)
+    assert (
+        certify(ma.load_scenario(), trajectory=lesson_run, control_process=True).to_dict() == here
+    )
+    assert ideal_there == ideal_margins(lesson)
+
+
+def test_lyapunov_certificate_takes_the_worker_s_lyap(lesson):
+    here = lyapunov_certificate(lesson.reference.Am, lesson.Q)
+    with ControlProcess() as worker:
+        there = lyapunov_certificate(lesson.reference.Am, lesson.Q, control_lyap=worker.lyap)
+    assert there.to_dict() == here.to_dict()

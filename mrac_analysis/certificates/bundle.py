@@ -12,9 +12,9 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
+from ..control_process import ControlProcess
 from ..limits import check_certificate_dimension, check_excitation
 from .base import Certificate, to_jsonable
-from .control_process import ControlLyapProcess
 from .decrease import DECREASE, DecreaseCertificate
 from .excitation import EXCITATION, ExcitationCertificate
 from .lmi import LMI, LMICertificate
@@ -229,7 +229,7 @@ def certify(
     solver: str | None = None,
     pe_window: float | None = None,
     trajectory: Trajectory | None = None,
-    control_process: bool = False,
+    control_process: ControlProcess | bool = False,
 ) -> CertificateSet:
     """Compute every certificate of ``design``.
 
@@ -242,12 +242,13 @@ def certify(
         PE window length ``T`` in seconds; scanned automatically when omitted.
     trajectory : Trajectory, optional
         The nominal run, if already simulated (otherwise simulated here).
-    control_process : bool
-        Compute the Lyapunov certificate's ``control.lyap`` cross-check in a process started
-        at once (:class:`~.control_process.ControlLyapProcess`), which imports python-control
-        on another core while this one simulates (what ``mrac-analysis certify`` does); the
-        results are the same either way. The Lyapunov certificate is then computed last (it
-        is still listed first).
+    control_process : ControlProcess or bool
+        Where the Lyapunov certificate's ``control.lyap`` cross-check is computed: in this
+        process (False), in a :class:`~mrac_analysis.control_process.ControlProcess` started
+        at once, which imports python-control on another core while this one simulates (True,
+        what ``mrac-analysis certify`` does), or in the caller's (the report's). The results are
+        the same either way; with a process the Lyapunov certificate is computed last (it is
+        still listed first).
     """
     from ..simulation import simulate
 
@@ -258,7 +259,9 @@ def certify(
     )
     check_excitation(design.simulation.n_recorded, design.plant.n_parameters, limits)
     with contextlib.ExitStack() as stack:
-        control_lyap = stack.enter_context(ControlLyapProcess()) if control_process else None
+        if control_process is True:
+            control_process = stack.enter_context(ControlProcess())
+        control_lyap = control_process.lyap if isinstance(control_process, ControlProcess) else None
         run = simulate(design) if trajectory is None else trajectory
         context = CertifyContext(
             design=design,
@@ -270,7 +273,7 @@ def certify(
         kinds = tuple(k for k in CERTIFICATES.values() if k.applies is None or k.applies(design))
         # The certificates are independent of each other, so the one that may wait for the
         # worker goes last; the set keeps the registration order.
-        order = sorted(kinds, key=lambda k: control_process and k.name == LYAPUNOV.name)
+        order = sorted(kinds, key=lambda k: control_lyap is not None and k.name == LYAPUNOV.name)
         computed = {kind.name: kind.compute(context) for kind in order}
     return CertificateSet(
         design=design, certificates={kind.name: computed[kind.name] for kind in kinds}, kinds=kinds

@@ -25,11 +25,11 @@ import numpy as np
 import sympy
 
 from .._typing import ArrayLike, Float1D, Float2D
+from ..control_process import control_lyap_here
 from ..exceptions import CertificateError
 from ..lyapunov_equation import lyapunov_matrix_and_asymmetry
 from ..validation import as_positive_definite
 from .base import Certificate
-from .control_process import control_lyap_here
 from .registry import CertificateKind, CertifyContext
 
 if TYPE_CHECKING:
@@ -217,7 +217,7 @@ def lyapunov_certificate(
         Also solve in exact rational arithmetic when the data are rational.
     control_lyap : callable
         ``control.lyap`` itself (the default imports python-control here), or its stand-in
-        computing it elsewhere (:class:`~.control_process.ControlLyapProcess`).
+        computing it elsewhere (:meth:`.ControlProcess.lyap`).
 
     Returns
     -------

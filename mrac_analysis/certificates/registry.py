@@ -45,7 +45,7 @@ class CertifyContext:
         The PE window the user asked for (None: scanned automatically).
     control_lyap : callable or None
         Where the Lyapunov certificate's ``control.lyap`` cross-check is computed (None: in
-        this process; see :mod:`.control_process`).
+        this process; see :mod:`mrac_analysis.control_process`).
     """
 
     design: Design

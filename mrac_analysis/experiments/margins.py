@@ -143,7 +143,7 @@ class MarginsStudy(Study):
         if context.background is not None:
             context.background.wait()
         designs = context.prepared
-        summary = margin_summary(designs[:1])
+        summary = margin_summary(designs[:1], control=context.control)
         if len(designs) > 1:
             others = margin_summary(designs[1:], gamma_factors=(1.0,), ideal=False)
             summary = summary.with_laws(others.laws)

@@ -31,6 +31,7 @@ from ..scenario_source import DEFAULT_SCENARIO
 
 if TYPE_CHECKING:
     from ..certificates import CertificateSet
+    from ..control_process import ControlProcess
     from ..design import Design, SimulationSettings
     from ..simulation import Trajectory
     from ..simulation.precompile import Precompilation
@@ -138,12 +139,15 @@ class StudyContext:
     background : Precompilation
         The background compilation of every study's :meth:`Study.designs` (``.wait()`` before
         running many kernels at once).
+    control : ControlProcess or None
+        The report's python-control worker (None: call control here).
     """
 
     nominal: Trajectory
     certificates: CertificateSet
     prepared: Any = None
     background: Precompilation | None = None
+    control: ControlProcess | None = None
 
 
 class Study:

@@ -18,17 +18,22 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
 
 from .._optional import optional_import
 from .._typing import Float2D
+from ..control_process import ControlProcess, stability_margins_here
 from ..design import Design
 from ..stepsize import rk4_growth
 from .search import search_ratio
 
 __all__ = ["IdealMargins", "ideal_margins", "input_loop"]
+
+FEATURE = "the ideal loop's margins"
+"""What the ImportError names when python-control is missing."""
 
 
 @dataclass(frozen=True)
@@ -92,13 +97,18 @@ def _hurwitz(matrix: Float2D) -> bool:
 def input_loop(design: Design, channel: int = 0) -> Any:
     """``L(s)`` of the ideal loop broken at input ``channel`` (the others closed) as a
     python-control state-space system (negative-feedback convention: ``1 + L`` closes it)."""
-    control = optional_import("control", feature="the ideal loop's margins")
+    control = optional_import("control", feature=FEATURE)
+    return control.ss(*_loop_matrices(design, channel))
+
+
+def _loop_matrices(design: Design, channel: int) -> tuple[Float2D, Float2D, Float2D, Float2D]:
+    """``A, B, C, D`` of :func:`input_loop`."""
     A, B, kx = _matrices(design)
     closed = A.copy()
     for j in range(B.shape[1]):
         if j != channel:
             closed = closed + np.outer(B[:, j], kx[:, j])
-    return control.ss(closed, B[:, [channel]], -kx[:, [channel]].T, np.zeros((1, 1)))
+    return closed, B[:, [channel]], -kx[:, [channel]].T, np.zeros((1, 1))
 
 
 def _edge(stable: Callable[[float], bool], start: float, end: float, ratio: float) -> float:
@@ -108,19 +118,30 @@ def _edge(stable: Callable[[float], bool], start: float, end: float, ratio: floa
     return found.passed if found.failed is not None else end  # type: ignore[return-value]
 
 
-def ideal_margins(design: Design, *, ratio: float = 1.02, max_gain: float = 1e6) -> IdealMargins:
+def ideal_margins(
+    design: Design,
+    *,
+    ratio: float = 1.02,
+    max_gain: float = 1e6,
+    control: ControlProcess | None = None,
+) -> IdealMargins:
     """The margins of ``design``'s ideal loop (see the module docstring). The gain interval and
     the bandwidth are located on the eigenvalues, to ``ratio``, within ``[1/max_gain,
-    max_gain]`` and ``[1e-9, 1/dt]`` rad/s; an end reached stable is reported as 0 or inf."""
-    control = optional_import("control", feature="the ideal loop's margins")
+    max_gain]`` and ``[1e-9, 1/dt]`` rad/s; an end reached stable is reported as 0 or inf.
+    ``stability_margins`` is computed in ``control`` when given (the report's worker process,
+    the same numbers), else here."""
+    if control is None:
+        optional_import("control", feature=FEATURE)  # before any work, with the install command
+        stability_margins: Callable[..., tuple[float, ...]] = stability_margins_here
+    else:
+        stability_margins = partial(control.stability_margins, feature=FEATURE)
     A, B, kx = _matrices(design)
     m = B.shape[1]
     if not _hurwitz(A + B @ kx.T):
         raise ArithmeticError(f"{design.name}: the ideal loop A + B Kx*^T is not Hurwitz")
     delays, pms, wcs = [], [], []
     for channel in range(m):
-        _, pm, _, _, wc, _ = control.stability_margins(input_loop(design, channel))
-        pm, wc = float(pm), float(wc)
+        _, pm, _, _, wc, _ = stability_margins(*_loop_matrices(design, channel))
         finite = math.isfinite(pm) and math.isfinite(wc) and wc > 0
         delays.append(math.radians(pm) / wc if finite else math.inf)
         pms.append(pm)

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from ..control_process import ControlProcess
 from ..design import Design
 from .compute import LawMargins, margins_of
 from .criterion import FailureCriterion, Resolution
@@ -143,10 +144,11 @@ def margin_summary(
     gamma_factors: Sequence[float] = DEFAULT_GAMMA_FACTORS,
     jobs: int | None = None,
     ideal: bool = True,
+    control: ControlProcess | None = None,
 ) -> MarginSummary:
     """The margins of each design (one per law, all of one scenario) at its ``Gamma`` and at
     ``Gamma`` times each of ``gamma_factors``, and the ideal loop's (of ``designs[0]``: the
-    ideal loop has no law)."""
+    ideal loop has no law; python-control's part of it in ``control`` when given)."""
     if not designs:
         raise ValueError("margin_summary: no designs")
     criterion = FailureCriterion() if criterion is None else criterion
@@ -161,7 +163,7 @@ def margin_summary(
     note = ""
     if ideal:
         try:
-            ideal_found = ideal_margins(designs[0], ratio=resolution.ratio)
+            ideal_found = ideal_margins(designs[0], ratio=resolution.ratio, control=control)
         except ImportError as exc:
             note = f"ideal loop: not computed ({exc})"
     shown = tuple(float(f) for f in gamma_factors)

@@ -13,6 +13,7 @@ from typing import Any
 
 from ..certificates import CertificateSet, certify
 from ..certificates.bundle import software_versions
+from ..control_process import ControlProcess
 from ..design import Design
 from ..exceptions import MRACError, ScenarioError
 from ..experiments.config import experiments_config, select_experiments
@@ -134,6 +135,20 @@ def run_experiments(
     ScenarioError
         For an invalid ``[experiments]`` table or experiment name.
     """
+    # python-control (1.5 s of one core to import) in another process from the start, for the
+    # Lyapunov certificate's control.lyap and the ideal loop's stability margins: this process
+    # never imports it.
+    with ControlProcess() as control:
+        return _run_experiments(design, experiments, progress, extra_steps, control)
+
+
+def _run_experiments(
+    design: Design,
+    experiments: Sequence[str] | ExperimentsConfig | None,
+    progress: Progress | None,
+    extra_steps: int,
+    control: ControlProcess,
+) -> ReportResults:
     config = experiments_for(design, experiments)
     studies = selected_studies(config)
     stepped = [study for study in studies if not study.always]
@@ -158,7 +173,7 @@ def run_experiments(
         done += 1
         step("certificates")
         start = time.perf_counter()
-        certificates = certify(design, trajectory=nominal)
+        certificates = certify(design, trajectory=nominal, control_process=control)
         timings["certificates"] = time.perf_counter() - start
         done += 1
 
@@ -170,6 +185,7 @@ def run_experiments(
                 certificates=certificates,
                 prepared=prepared[study.name],
                 background=background,
+                control=control,
             )
             if study.always:  # the report's own basis: its failure is the report's
                 tables[study.name] = study.run(design, config, context)
