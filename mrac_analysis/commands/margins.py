@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from . import add_command, number_argument, whole_argument
 
 if TYPE_CHECKING:
+    from ..control_process import ControlProcess
     from ..margins import MarginSummary
 
 
@@ -77,6 +78,14 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..control_process import ControlProcess
+
+    # python-control (for the ideal loop) imports on the other core while this one loads.
+    with ControlProcess() as control:
+        return _run(args, control)
+
+
+def _run(args: argparse.Namespace, control: ControlProcess) -> int:
     from ..experiments.margins import margin_comparison
     from ..margins import FailureCriterion, Resolution
     from ..scenario import load_scenario
@@ -90,7 +99,13 @@ def run(args: argparse.Namespace) -> int:
     )
     resolution = Resolution() if args.ratio is None else Resolution(ratio=args.ratio)
     summary = margin_comparison(
-        design, laws, criterion, resolution, gamma_factors=args.gamma_factors, jobs=args.jobs
+        design,
+        laws,
+        criterion,
+        resolution,
+        gamma_factors=args.gamma_factors,
+        jobs=args.jobs,
+        control=control,
     )
     if args.json:
         print(json.dumps(summary.to_dict(), indent=2, allow_nan=False))

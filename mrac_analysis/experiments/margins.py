@@ -25,6 +25,7 @@ from .table import RunTable
 from .variants import LawSpec, resolve_laws, variant_design, variants_table
 
 if TYPE_CHECKING:
+    from ..control_process import ControlProcess
     from ..margins import FailureCriterion, MarginSummary, Resolution
     from .registry import ExperimentsConfig
 
@@ -90,11 +91,13 @@ def margin_comparison(
     gamma_factors: Sequence[float] | None = None,
     gamma_laws: int | None = None,
     jobs: int | None = None,
+    control: ControlProcess | None = None,
 ) -> MarginSummary:
     """The margins of ``design`` under each law (:func:`margin_laws`), the ideal loop's, and the
     ``Gamma`` sweep (``gamma_factors``, default
     :data:`~mrac_analysis.margins.DEFAULT_GAMMA_FACTORS`, of the first ``gamma_laws`` laws,
-    default all). The kernels not in the compile cache are built in parallel first."""
+    default all). The kernels not in the compile cache are built in parallel first; the ideal
+    loop's python-control call is made in ``control`` when given."""
     from ..margins import DEFAULT_GAMMA_FACTORS, actuator_design, margin_summary
     from ..simulation.precompile import precompile
 
@@ -103,7 +106,7 @@ def margin_comparison(
     factors = tuple(DEFAULT_GAMMA_FACTORS if gamma_factors is None else gamma_factors)
     count = len(designs) if gamma_laws is None else gamma_laws
     summary = margin_summary(
-        designs[:count], criterion, resolution, gamma_factors=factors, jobs=jobs
+        designs[:count], criterion, resolution, gamma_factors=factors, jobs=jobs, control=control
     )
     if count < len(designs):
         rest = margin_summary(
