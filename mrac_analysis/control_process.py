@@ -7,6 +7,8 @@ worth of work, the Lyapunov certificate's cross-check ``control.lyap(Am.T, Q)`` 
 loop's ``control.stability_margins`` (the margins study), so ``certify(..., control_process=True)``
 and the report start a :class:`ControlProcess` first, which imports control on the other core
 while this process loads kernels, simulates and solves SDPs, and ask it when they get there.
+Only when the load average leaves a core free (:func:`a_core_is_free`): on a busy machine the
+worker's own start-up and imports would only add CPU time, and every call is made here.
 
 The answers are the ones this process would compute: the same interpreter and libraries, the
 arrays pickled exactly both ways, and an exception raised by control comes back as its message
@@ -34,6 +36,7 @@ from ._typing import Float2D
 __all__ = [
     "ControlCallError",
     "ControlProcess",
+    "a_core_is_free",
     "control_lyap_here",
     "stability_margins_here",
 ]
@@ -85,17 +88,45 @@ def stability_margins_here(
     return tuple(float(v) for v in control.stability_margins(control.ss(A, B, C, D)))
 
 
+def _runnable_tasks() -> int | None:
+    """Tasks runnable at this moment, this process included (None: not Linux)."""
+    try:
+        with open("/proc/loadavg", encoding="ascii") as f:
+            return int(f.read().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def a_core_is_free() -> bool:
+    """Whether a core is idle for a worker: fewer runnable tasks than cores at this moment
+    (Linux's ``/proc/loadavg``, this process included), elsewhere a 1-minute load average
+    leaving a core. Without one, a worker only adds its own start-up and imports of numpy and
+    scipy (about 0.5 CPU-s) to a machine with no time to run it in parallel."""
+    cores = os.cpu_count() or 1
+    runnable = _runnable_tasks()
+    if runnable is not None:
+        return runnable < cores
+    try:
+        return os.getloadavg()[0] + 1.0 <= cores
+    except (AttributeError, OSError):  # no load average on this platform
+        return False
+
+
 class ControlProcess:
     """A worker process importing python-control from the moment it is made.
 
     :meth:`lyap` and :meth:`stability_margins` take the arguments of the functions of the
     same name here (:func:`control_lyap_here`, :func:`stability_margins_here`) and return
-    their results; :meth:`close` (or leaving the ``with`` block) ends the worker.
+    their results; :meth:`close` (or leaving the ``with`` block) ends the worker. ``start``:
+    whether to start the worker (default: when :func:`a_core_is_free`); without one every call
+    is made here, with the same results.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, *, start: bool | None = None) -> None:
+        self._process: subprocess.Popen[bytes] | None = None
+        if not (a_core_is_free() if start is None else start):
+            return
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
-        self._process: subprocess.Popen[bytes] | None
         try:
             self._process = subprocess.Popen(
                 [sys.executable, "-c", _WORKER],

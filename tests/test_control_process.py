@@ -31,7 +31,7 @@ def _matrices() -> tuple[np.ndarray, np.ndarray]:
 def test_worker_answers_bit_for_bit(lesson):
     A, Q = _matrices()
     loop = _loop_matrices(lesson, 0)
-    with ControlProcess() as worker:
+    with ControlProcess(start=True) as worker:
         P = worker.lyap(A, Q)
         margins = worker.stability_margins(*loop)
         P_again = worker.lyap(A, Q)  # one worker answers any number of calls
@@ -47,7 +47,7 @@ def test_worker_error_reads_as_control_s():
     A, Q = _matrices()
     with pytest.raises(Exception) as here:
         control.lyap(A, Q[:3, :3])
-    with ControlProcess() as worker:
+    with ControlProcess(start=True) as worker:
         with pytest.raises(ControlCallError) as there:
             worker.lyap(A, Q[:3, :3])
         assert str(there.value) == str(here.value)
@@ -56,7 +56,7 @@ def test_worker_error_reads_as_control_s():
 
 def test_dead_worker_is_replaced_by_calls_here():
     A, Q = _matrices()
-    worker = ControlProcess()
+    worker = ControlProcess(start=True)
     assert worker._process is not None
     worker._process.kill()
     np.testing.assert_array_equal(worker.lyap(A, Q), control_lyap_here(A, Q))
@@ -65,7 +65,7 @@ def test_dead_worker_is_replaced_by_calls_here():
 
 
 def test_closed_worker_has_ended():
-    worker = ControlProcess()
+    worker = ControlProcess(start=True)
     process = worker._process
     assert process is not None
     worker.close()
@@ -77,7 +77,7 @@ def test_certificates_and_margins_with_the_worker_are_the_same(lesson, lesson_ru
     # A design of its own: the Lyapunov certificate is cached per design, and this one must
     # be computed with the worker.
     fresh = ma.load_scenario()
-    with ControlProcess() as worker:
+    with ControlProcess(start=True) as worker:
         there = certify(fresh, trajectory=lesson_run, control_process=worker).to_dict()
         ideal_there = ideal_margins(lesson, control=worker)
     assert there == here
@@ -90,6 +90,33 @@ def test_certificates_and_margins_with_the_worker_are_the_same(lesson, lesson_ru
 
 def test_lyapunov_certificate_takes_the_worker_s_lyap(lesson):
     here = lyapunov_certificate(lesson.reference.Am, lesson.Q)
-    with ControlProcess() as worker:
+    with ControlProcess(start=True) as worker:
         there = lyapunov_certificate(lesson.reference.Am, lesson.Q, control_lyap=worker.lyap)
     assert there.to_dict() == here.to_dict()
+
+
+def test_without_a_free_core_no_worker_starts_and_calls_are_made_here(monkeypatch):
+    import mrac_analysis.control_process as cp
+
+    monkeypatch.setattr(cp.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(cp, "_runnable_tasks", lambda: 2)
+    assert not cp.a_core_is_free()  # two runnable (this one included) on two cores
+    monkeypatch.setattr(cp, "_runnable_tasks", lambda: 1)
+    assert cp.a_core_is_free()
+    monkeypatch.setattr(cp, "_runnable_tasks", lambda: None)  # not Linux: the load average
+    monkeypatch.setattr(cp.os, "getloadavg", lambda: (1.5, 0.0, 0.0))
+    assert not cp.a_core_is_free()
+    monkeypatch.setattr(cp.os, "getloadavg", lambda: (0.5, 0.0, 0.0))
+    assert cp.a_core_is_free()
+    monkeypatch.setattr(cp, "_runnable_tasks", lambda: 2)
+    A, Q = _matrices()
+    with ControlProcess() as here:
+        assert here._process is None
+        np.testing.assert_array_equal(here.lyap(A, Q), control_lyap_here(A, Q))
+
+
+def test_runnable_tasks_reads_this_machine():
+    import mrac_analysis.control_process as cp
+
+    runnable = cp._runnable_tasks()
+    assert runnable is None or runnable >= 1  # this process is running while it reads

@@ -245,8 +245,9 @@ def certify(
     control_process : ControlProcess or bool
         Where the Lyapunov certificate's ``control.lyap`` cross-check is computed: in this
         process (False), in a :class:`~mrac_analysis.control_process.ControlProcess` started
-        at once, which imports python-control on another core while this one simulates (True,
-        what ``mrac-analysis certify`` does), or in the caller's (the report's). The results are
+        at once when a core is free, which imports python-control on it while this one
+        simulates (True, what ``mrac-analysis certify`` does), or in the caller's (the
+        report's). The results are
         the same either way; with a process the Lyapunov certificate is computed last (it is
         still listed first).
     """
