@@ -8,8 +8,12 @@ import sys
 import threading
 from pathlib import Path
 from types import FrameType
+from typing import TYPE_CHECKING
 
 from . import add_scenario_argument, path_argument
+
+if TYPE_CHECKING:
+    from ..control_process import ControlProcess
 
 EXIT_TERMINATED = 128 + signal.SIGTERM
 
@@ -60,6 +64,15 @@ def _stopped(how: str, out: Path, before: tuple[str | None, ...]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..control_process import ControlProcess
+
+    # Started first: python-control imports on the other core while this process imports
+    # the report's modules and loads the scenario (see mrac_analysis.control_process).
+    with ControlProcess() as control:
+        return _run(args, control)
+
+
+def _run(args: argparse.Namespace, control: ControlProcess) -> int:
     from ..exceptions import ScenarioError
     from ..io import directory_for_name
     from ..report import build_report
@@ -79,7 +92,9 @@ def run(args: argparse.Namespace) -> int:
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
     try:
-        result = build_report(design, out, experiments=experiments, quiet=args.quiet)
+        result = build_report(
+            design, out, experiments=experiments, quiet=args.quiet, control=control
+        )
     except SystemExit as exc:
         if exc.code == EXIT_TERMINATED:
             print(_stopped("terminated", out, before), file=sys.stderr)

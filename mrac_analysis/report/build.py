@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..control_process import ControlProcess
 from ..design import Design
 from ..experiments.config import left_out
 from ..experiments.registry import ExperimentsConfig, Page, is_lesson
@@ -179,6 +180,7 @@ def build_report(
     experiments: Sequence[str] | ExperimentsConfig | None = None,
     quiet: bool = True,
     progress: Progress | None = None,
+    control: ControlProcess | None = None,
 ) -> ReportResult:
     """Write ``report.pdf``, ``trajectory.csv``, ``summary.csv`` and ``certificates.json``.
 
@@ -199,6 +201,8 @@ def build_report(
         When False and ``progress`` is None, show a progress bar on stderr if it is a terminal.
     progress : callable, optional
         ``progress(label, done, total)`` before each step (experiments, pages, writing).
+    control : ControlProcess, optional
+        The caller's python-control worker (see :func:`run_experiments`).
 
     Returns
     -------
@@ -221,7 +225,7 @@ def build_report(
     check_directory(out)
     if progress is None and not quiet:
         with TerminalProgress() as bar:
-            return build_report(design, out, experiments=experiments, progress=bar)
+            return build_report(design, out, experiments=experiments, progress=bar, control=control)
     config = experiments_for(design, experiments)
     studies = selected_studies(config)
     n_pages = 1 + sum(len(study.pages) for study in studies)
@@ -231,7 +235,11 @@ def build_report(
         staging = new_version(out)
         try:
             results = run_experiments(
-                design, experiments=config, progress=progress, extra_steps=n_pages + 1
+                design,
+                experiments=config,
+                progress=progress,
+                extra_steps=n_pages + 1,
+                control=control,
             )
             done = 2 + len([study for study in studies if not study.always])
             total = done + n_pages + 1

@@ -114,6 +114,7 @@ def run_experiments(
     experiments: Sequence[str] | ExperimentsConfig | None = None,
     progress: Progress | None = None,
     extra_steps: int = 0,
+    control: ControlProcess | None = None,
 ) -> ReportResults:
     """Run the nominal simulation, the certificates and the selected experiments.
 
@@ -127,6 +128,10 @@ def run_experiments(
         ``progress(label, done, total)`` before each step.
     extra_steps : int
         Steps the caller will report after these (rendering), for the progress total.
+    control : ControlProcess, optional
+        Where python-control is called (the Lyapunov cross-check, the ideal loop's margins):
+        the caller's worker, started earlier (``mrac-analysis report`` starts one first);
+        default one started here. The results are the same either way.
 
     Raises
     ------
@@ -138,8 +143,10 @@ def run_experiments(
     # python-control (1.5 s of one core to import) in another process from the start, for the
     # Lyapunov certificate's control.lyap and the ideal loop's stability margins: this process
     # never imports it.
-    with ControlProcess() as control:
+    if control is not None:
         return _run_experiments(design, experiments, progress, extra_steps, control)
+    with ControlProcess() as started:
+        return _run_experiments(design, experiments, progress, extra_steps, started)
 
 
 def _run_experiments(
