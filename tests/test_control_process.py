@@ -35,6 +35,7 @@ def test_worker_answers_bit_for_bit(lesson):
         P = worker.lyap(A, Q)
         margins = worker.stability_margins(*loop)
         P_again = worker.lyap(A, Q)  # one worker answers any number of calls
+        assert worker._process is not None  # answered by the worker, not by the fallback
     np.testing.assert_array_equal(P, np.asarray(control.lyap(A, Q), dtype=float))
     np.testing.assert_array_equal(P_again, P)
     expected = control.stability_margins(control.ss(*loop))
