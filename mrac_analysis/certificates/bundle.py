@@ -3,6 +3,7 @@ stores as ``certificates.json``."""
 
 from __future__ import annotations
 
+import contextlib
 import platform
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
@@ -11,6 +12,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
+from ..control_process import ControlProcess
 from ..limits import check_certificate_dimension, check_excitation
 from .base import Certificate, to_jsonable
 from .decrease import DECREASE, DecreaseCertificate
@@ -227,6 +229,7 @@ def certify(
     solver: str | None = None,
     pe_window: float | None = None,
     trajectory: Trajectory | None = None,
+    control_process: ControlProcess | bool = False,
 ) -> CertificateSet:
     """Compute every certificate of ``design``.
 
@@ -239,6 +242,14 @@ def certify(
         PE window length ``T`` in seconds; scanned automatically when omitted.
     trajectory : Trajectory, optional
         The nominal run, if already simulated (otherwise simulated here).
+    control_process : ControlProcess or bool
+        Where the Lyapunov certificate's ``control.lyap`` cross-check is computed: in this
+        process (False), in a :class:`~mrac_analysis.control_process.ControlProcess` started
+        at once when a core is free, which imports python-control on it while this one
+        simulates (True, what ``mrac-analysis certify`` does), or in the caller's (the
+        report's). The results are
+        the same either way; with a process the Lyapunov certificate is computed last (it is
+        still listed first).
     """
     from ..simulation import simulate
 
@@ -248,13 +259,25 @@ def certify(
         f"plant.states: {design.plant.n_states} states", design.plant.n_states, limits
     )
     check_excitation(design.simulation.n_recorded, design.plant.n_parameters, limits)
-    run = simulate(design) if trajectory is None else trajectory
-    context = CertifyContext(design=design, run=run, solver=solver, pe_window=pe_window)
-    kinds = tuple(k for k in CERTIFICATES.values() if k.applies is None or k.applies(design))
+    with contextlib.ExitStack() as stack:
+        if control_process is True:
+            control_process = stack.enter_context(ControlProcess())
+        control_lyap = control_process.lyap if isinstance(control_process, ControlProcess) else None
+        run = simulate(design) if trajectory is None else trajectory
+        context = CertifyContext(
+            design=design,
+            run=run,
+            solver=solver,
+            pe_window=pe_window,
+            control_lyap=control_lyap,
+        )
+        kinds = tuple(k for k in CERTIFICATES.values() if k.applies is None or k.applies(design))
+        # The certificates are independent of each other, so the one that may wait for the
+        # worker goes last; the set keeps the registration order.
+        order = sorted(kinds, key=lambda k: control_lyap is not None and k.name == LYAPUNOV.name)
+        computed = {kind.name: kind.compute(context) for kind in order}
     return CertificateSet(
-        design=design,
-        certificates={kind.name: kind.compute(context) for kind in kinds},
-        kinds=kinds,
+        design=design, certificates={kind.name: computed[kind.name] for kind in kinds}, kinds=kinds
     )
 
 

@@ -13,6 +13,7 @@ from typing import Any
 
 from ..certificates import CertificateSet, certify
 from ..certificates.bundle import software_versions
+from ..control_process import ControlProcess
 from ..design import Design
 from ..exceptions import MRACError, ScenarioError
 from ..experiments.config import experiments_config, select_experiments
@@ -113,6 +114,7 @@ def run_experiments(
     experiments: Sequence[str] | ExperimentsConfig | None = None,
     progress: Progress | None = None,
     extra_steps: int = 0,
+    control: ControlProcess | None = None,
 ) -> ReportResults:
     """Run the nominal simulation, the certificates and the selected experiments.
 
@@ -126,6 +128,10 @@ def run_experiments(
         ``progress(label, done, total)`` before each step.
     extra_steps : int
         Steps the caller will report after these (rendering), for the progress total.
+    control : ControlProcess, optional
+        Where python-control is called (the Lyapunov cross-check, the ideal loop's margins):
+        the caller's worker, started earlier (``mrac-analysis report`` starts one first);
+        default one started here. The results are the same either way.
 
     Raises
     ------
@@ -134,6 +140,22 @@ def run_experiments(
     ScenarioError
         For an invalid ``[experiments]`` table or experiment name.
     """
+    # python-control (1.5 s of one core to import) in another process from the start, for the
+    # Lyapunov certificate's control.lyap and the ideal loop's stability margins: this process
+    # never imports it.
+    if control is not None:
+        return _run_experiments(design, experiments, progress, extra_steps, control)
+    with ControlProcess() as started:
+        return _run_experiments(design, experiments, progress, extra_steps, started)
+
+
+def _run_experiments(
+    design: Design,
+    experiments: Sequence[str] | ExperimentsConfig | None,
+    progress: Progress | None,
+    extra_steps: int,
+    control: ControlProcess,
+) -> ReportResults:
     config = experiments_for(design, experiments)
     studies = selected_studies(config)
     stepped = [study for study in studies if not study.always]
@@ -158,7 +180,7 @@ def run_experiments(
         done += 1
         step("certificates")
         start = time.perf_counter()
-        certificates = certify(design, trajectory=nominal)
+        certificates = certify(design, trajectory=nominal, control_process=control)
         timings["certificates"] = time.perf_counter() - start
         done += 1
 
@@ -170,6 +192,7 @@ def run_experiments(
                 certificates=certificates,
                 prepared=prepared[study.name],
                 background=background,
+                control=control,
             )
             if study.always:  # the report's own basis: its failure is the report's
                 tables[study.name] = study.run(design, config, context)
