@@ -96,6 +96,49 @@ def test_workers_fill_the_cache_and_a_later_process_loads_it(lesson, cache, tmp_
         assert mine == theirs
 
 
+SIMULATE_PROBE = textwrap.dedent(
+    """
+    import json, sys
+    import mrac_analysis as ma
+    from mrac_analysis.scenario import design_with
+    from mrac_analysis.simulation.run import kernel_for
+    design = design_with(ma.load_scenario(), json.loads(sys.argv[1]))
+    final = ma.simulate(design).x[-1].tolist()
+    kernel = kernel_for(design)
+    counts = {name: [sum(getattr(kernel, name).stats.cache_hits.values()),
+                     sum(getattr(kernel, name).stats.cache_misses.values())]
+              for name in ("run", "regressor_samples")}
+    print(json.dumps([counts, final]))
+    """
+)
+
+
+def test_wait_for_returns_once_the_kernels_asked_for_are_cached(lesson, cache):
+    """The workers report each kernel they finish: a study waits for its own kernels only, and
+    a later ``simulate`` loads both entries it calls (``run`` and ``regressor_samples``) from
+    the cache, compiling nothing (numba's counters in a fresh process: one hit, no miss)."""
+    designs = _designs(lesson, 0.738)
+    sources = [kernel_source_for(d) for d in designs]
+    handle = pc.precompile(designs, jobs=1)  # one worker, in this order
+    handle.wait_for(designs[:1])
+    assert pc.is_cached(sources[0])
+    assert sources[0].digest in handle._done
+    handle.wait_for(designs[:1])  # already reported: returns at once
+    assert handle.wait() is True
+    handle.wait_for(designs)  # after wait(): nothing left to read
+    short = {"simulation.t_final": 1.0, "command.r": "0.738*sin(t)"}
+    done = subprocess.run(
+        [sys.executable, "-c", SIMULATE_PROBE, json.dumps(short)],
+        capture_output=True,
+        text=True,
+        timeout=SUBPROCESS_SECONDS,
+        check=True,
+    )
+    counts, final = json.loads(done.stdout)
+    assert counts == {"run": [1, 0], "regressor_samples": [1, 0]}
+    assert np.all(np.isfinite(final))
+
+
 def test_nothing_starts_when_everything_is_cached_or_jobs_is_zero(lesson, cache):
     designs = _designs(lesson, 0.732)
     assert pc.precompile(designs, jobs=0).digests == ()

@@ -108,6 +108,8 @@ class ConcurrentStudy(Study):
         return list(_variants(design).values())
 
     def run(self, design: Design, config: ExperimentsConfig, context: StudyContext) -> RunTable:
+        if context.background is not None:  # a kernel a worker is compiling: not twice
+            context.background.wait_for(self.designs(design, config, context.prepared))
         return concurrent_study(design)
 
 

@@ -263,6 +263,8 @@ class ExcitationStudy(Study):
         return self._designs(design, config)
 
     def run(self, design: Design, config: ExperimentsConfig, context: StudyContext) -> RunTable:
+        if context.background is not None:  # a kernel a worker is compiling: not twice
+            context.background.wait_for(self.designs(design, config, context.prepared))
         return excitation_study(design, commands=config.commands, pe_window=config.pe_window)
 
 

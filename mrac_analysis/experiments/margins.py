@@ -141,7 +141,7 @@ class MarginsStudy(Study):
         from ..margins import margin_summary
 
         if context.background is not None:
-            context.background.wait()
+            context.background.wait_for(self.designs(design, config, context.prepared))
         designs = context.prepared
         summary = margin_summary(designs[:1])
         if len(designs) > 1:

@@ -136,8 +136,9 @@ class StudyContext:
     prepared : Any
         What :meth:`Study.prepare` returned.
     background : Precompilation
-        The background compilation of every study's :meth:`Study.designs` (``.wait()`` before
-        running many kernels at once).
+        The background compilation of every study's :meth:`Study.designs`: a study calls
+        ``.wait_for(its designs)`` before running them, so that it neither compiles a kernel a
+        worker is already compiling nor waits for the kernels of the studies after it.
     """
 
     nominal: Trajectory

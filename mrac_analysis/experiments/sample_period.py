@@ -361,6 +361,8 @@ class SamplePeriodStudy(Study):
         return None
 
     def run(self, design: Design, config: ExperimentsConfig, context: StudyContext) -> RunTable:
+        if context.background is not None:  # a kernel a worker is compiling: not twice
+            context.background.wait_for(self.designs(design, config, context.prepared))
         return sample_period_study(design, dts=self.dts(design, config))
 
 

@@ -392,7 +392,7 @@ class VariantsStudy(Study):
                 f"the built-in scenario {DEFAULT_VARIANTS_SCENARIO!r} is not installed"
             )
         if context.background is not None:
-            context.background.wait()
+            context.background.wait_for(self.designs(design, config, context.prepared))
         return variant_comparison(context.prepared)
 
     def summary_design(self, design: Design, prepared: Any) -> Design:

@@ -63,11 +63,18 @@ def _numba_cache_dirs(path: Path) -> list[Path]:
 
 
 def _compile(source: KernelSource, inputs: KernelInputs) -> None:
-    """Import the kernel module and run it once with zero steps, which compiles ``run`` for the
-    signature every real run has and saves it to the cache."""
+    """Import the kernel module and compile what a single run calls, saving it to the cache:
+    ``run`` (called once with zero steps, so with the signature every real run has) and
+    ``regressor_samples`` (``phi`` of each recorded sample, which :func:`~.run.simulate` adds to
+    the trajectory: about a tenth of the kernel's compile, otherwise left to the caller)."""
     from .run import run_kernel
 
-    run_kernel(load_kernel(source), inputs)
+    kernel = load_kernel(source)
+    run_kernel(kernel, inputs)
+    # The argument types of trajectory_from_raw's call (C-contiguous float64: states, command,
+    # times, phi), with no rows; with several inputs the command has a column per input.
+    command = np.zeros((0, 1)) if getattr(kernel, "N_INPUTS", 1) > 1 else np.zeros(0)
+    kernel.regressor_samples(np.zeros((0, 1)), command, np.zeros(0), np.zeros((0, 1)))
 
 
 PARENT_POLL_S = 0.2
@@ -125,6 +132,7 @@ def _worker(argv: list[str]) -> None:
         _exit_with_parent(int(argv[0]), death_signal=argv[1:2] == ["main"])
     for source, inputs in pickle.load(sys.stdin.buffer):
         _compile(source, inputs)
+        print(source.digest, flush=True)  # for Precompilation.wait_for
 
 
 @dataclass
@@ -134,6 +142,29 @@ class Precompilation:
 
     digests: tuple[str, ...] = ()
     _workers: list[subprocess.Popen[bytes]] = field(default_factory=list)
+    _jobs: list[tuple[str, ...]] = field(default_factory=list)  # each worker's, in its order
+    _done: set[str] = field(default_factory=set)
+
+    def wait_for(self, designs: Iterable[Design]) -> None:
+        """Block until the workers have compiled the kernels of ``designs`` they were given (or
+        ended: what a worker did not finish is compiled here when first used).
+
+        A study that needs a few of the background's kernels starts as soon as those are in
+        the cache, while the workers go on with the others (they compile in the order the
+        studies were listed), instead of waiting for all of them with :meth:`wait`.
+        """
+        from .run import kernel_source_for
+
+        needed = {kernel_source_for(design).digest for design in designs}
+        for worker, digests in zip(self._workers, self._jobs, strict=True):
+            wanted = (needed & set(digests)) - self._done
+            while wanted and worker.stdout is not None:
+                line = worker.stdout.readline()  # a worker prints each digest it finished
+                if not line:
+                    break
+                digest = line.decode("ascii", "replace").strip()
+                self._done.add(digest)
+                wanted.discard(digest)
 
     def wait(self) -> bool:
         """Block until the workers are done; True when all of them succeeded (a kernel a failed
@@ -141,7 +172,7 @@ class Precompilation:
         ok = True
         for worker in self._workers:
             ok = worker.wait() == 0 and ok
-        self._workers = []
+        self._release()
         return ok
 
     def cancel(self) -> None:
@@ -151,7 +182,14 @@ class Precompilation:
             if worker.poll() is None:
                 worker.kill()
             worker.wait()
+        self._release()
+
+    def _release(self) -> None:
+        for worker in self._workers:
+            if worker.stdout is not None:
+                worker.stdout.close()
         self._workers = []
+        self._jobs = []
 
     def __enter__(self) -> Precompilation:
         return self
@@ -236,7 +274,7 @@ def precompile(
             worker = subprocess.Popen(
                 _worker_command(),
                 stdin=subprocess.PIPE,
-                stdout=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
                 stderr=subprocess.DEVNULL,
                 env=env,
             )
@@ -249,7 +287,11 @@ def precompile(
         except OSError:  # the worker died at start-up: this process compiles instead
             worker.kill()
         handles.append(worker)
-    return Precompilation(digests=tuple(pending), _workers=handles)
+    return Precompilation(
+        digests=tuple(pending),
+        _workers=handles,
+        _jobs=[tuple(source.digest for source, _ in batch) for batch in jobs_of[: len(handles)]],
+    )
 
 
 if __name__ == "__main__":
