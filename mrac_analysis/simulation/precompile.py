@@ -1,10 +1,13 @@
 """Compile the kernels a study will need in other processes, while this one works.
 
 Every (model, law, structure) has its own compiled kernel (see :mod:`.codegen`), and a first compile
-takes a few seconds of a single core; a first report needs eight of them. :func:`precompile`
-hands the kernels not yet in the on-disk cache to worker processes, which compile them into that
-cache; when this process later loads them it finds the machine code there instead of compiling
-(numba's cache, keyed by the kernel's source). Nothing depends on the workers for correctness: a
+takes a few seconds of a single core; a first lesson report needs thirteen of them.
+:func:`precompile` hands the kernels not yet in the on-disk cache to worker processes, which
+compile them (``run`` and ``regressor_samples``, what a single run calls) into that cache and
+report each one they finish, so that a study can wait for its own kernels only
+(:meth:`Precompilation.wait_for`); when this process later loads them it finds the machine code
+there instead of compiling (numba's cache, keyed by the kernel's source). Nothing depends on
+the workers for correctness: a
 kernel they have not finished (or failed to build) is compiled here as usual, and the results
 are the same either way, because the cache holds exactly what this process would compile.
 """
