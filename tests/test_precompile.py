@@ -115,8 +115,9 @@ SIMULATE_PROBE = textwrap.dedent(
 
 def test_wait_for_returns_once_the_kernels_asked_for_are_cached(lesson, cache):
     """The workers report each kernel they finish: a study waits for its own kernels only, and
-    a later ``simulate`` loads both entries it calls (``run`` and ``regressor_samples``) from
-    the cache, compiling nothing (numba's counters in a fresh process: one hit, no miss)."""
+    a later ``simulate`` loads ``run`` from the cache, compiling nothing (numba's counters in a
+    fresh process: one hit, no miss); the kernel records ``phi`` itself, so nothing calls
+    ``regressor_samples`` and the worker did not compile it (no hit, no miss)."""
     designs = _designs(lesson, 0.738)
     sources = [kernel_source_for(d) for d in designs]
     handle = pc.precompile(designs, jobs=1)  # one worker, in this order
@@ -135,7 +136,7 @@ def test_wait_for_returns_once_the_kernels_asked_for_are_cached(lesson, cache):
         check=True,
     )
     counts, final = json.loads(done.stdout)
-    assert counts == {"run": [1, 0], "regressor_samples": [1, 0]}
+    assert counts == {"run": [1, 0], "regressor_samples": [0, 0]}
     assert np.all(np.isfinite(final))
 
 
@@ -282,3 +283,27 @@ def test_a_script_without_a_main_guard_runs_once(tmp_path, cache):
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.splitlines() == ["ran True"]
     assert "Traceback" not in done.stderr
+
+
+def test_a_kernel_that_does_not_record_phi_gets_regressor_samples_compiled(lesson, cache):
+    """The sampled estimator does not record ``phi`` (``K_RECORD_PHI`` is off), so its
+    trajectory replays it through ``regressor_samples``: the worker compiles that entry too, and
+    a fresh process's ``simulate`` loads both from the cache (one hit, no miss each)."""
+    edits = {
+        "simulation.t_final": 1.0,
+        "command.r": "0.741*sin(t)",
+        "simulation.method": "sampled",
+        "simulation.sample_period": 0.002,
+    }
+    handle = pc.precompile([design_with(lesson, edits)], jobs=1)
+    assert handle.wait() is True
+    done = subprocess.run(
+        [sys.executable, "-c", SIMULATE_PROBE, json.dumps(edits)],
+        capture_output=True,
+        text=True,
+        timeout=SUBPROCESS_SECONDS,
+        check=True,
+    )
+    counts, final = json.loads(done.stdout)
+    assert counts == {"run": [1, 0], "regressor_samples": [1, 0]}
+    assert np.all(np.isfinite(final))

@@ -3,7 +3,7 @@
 Every (model, law, structure) has its own compiled kernel (see :mod:`.codegen`), and a first compile
 takes a few seconds of a single core; a first lesson report needs thirteen of them.
 :func:`precompile` hands the kernels not yet in the on-disk cache to worker processes, which
-compile them (``run`` and ``regressor_samples``, what a single run calls) into that cache and
+compile them (``run`` and, where a run calls it, ``regressor_samples``) into that cache and
 report each one they finish, so that a study can wait for its own kernels only
 (:meth:`Precompilation.wait_for`); when this process later loads them it finds the machine code
 there instead of compiling (numba's cache, keyed by the kernel's source). Nothing depends on
@@ -67,13 +67,17 @@ def _numba_cache_dirs(path: Path) -> list[Path]:
 
 def _compile(source: KernelSource, inputs: KernelInputs) -> None:
     """Import the kernel module and compile what a single run calls, saving it to the cache:
-    ``run`` (called once with zero steps, so with the signature every real run has) and
-    ``regressor_samples`` (``phi`` of each recorded sample, which :func:`~.run.simulate` adds to
-    the trajectory: about a tenth of the kernel's compile, otherwise left to the caller)."""
+    ``run`` (called once with zero steps, so with the signature every real run has) and, where
+    a run will call it, ``regressor_samples`` (``phi`` of each recorded sample: about a tenth of
+    the kernel's compile). A kernel that records ``phi`` itself (``K_RECORD_PHI``: one input,
+    RK4, no noise) needs it only for a law with a state of its own, whose stack the
+    concurrent-learning replay rebuilds from the record."""
     from .run import run_kernel
 
     kernel = load_kernel(source)
     run_kernel(kernel, inputs)
+    if getattr(kernel, "K_RECORD_PHI", False) and inputs.law_state0.size == 0:
+        return
     # The argument types of trajectory_from_raw's call (C-contiguous float64: states, command,
     # times, phi), with no rows; with several inputs the command has a column per input.
     command = np.zeros((0, 1)) if getattr(kernel, "N_INPUTS", 1) > 1 else np.zeros(0)
