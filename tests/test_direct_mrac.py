@@ -522,14 +522,17 @@ def _switch_samples(r_vec: np.ndarray) -> list[int]:
 def test_reference_is_python_control_running_the_example(law) -> None:
     """python-control itself (ct.ss, ct.nlsys, ct.interconnect, input_output_response), built as
     the example builds it, agrees with the reference's reading of the example: to 1e-8 when
-    python-control is asked for DOP853 at rtol 1e-11 (it does not restart at the command's kinks:
-    1.5e-9 measured). The example as it runs (RK45 at python-control's default rtol 1e-3, steps
-    over the 0.1 s ramps) is itself only within 0.2 of the exact solution (0.13-0.16 measured):
-    its plots are not a 1e-3 reference."""
+    python-control is asked for DOP853 at rtol 1e-11 with steps of at most 0.05 s, half the
+    command's sample spacing (it does not restart at the interpolated command's kinks; 1.3e-9
+    measured). Without the step bound, whether a step spans the kink after a switch decides the
+    error, which then depends on the machine: 1.5e-9 on one, 1.2e-7 at t = 10.1 s, just after
+    the first switch, on another. The example as it runs (RK45 at python-control's default rtol
+    1e-3, steps over the 0.1 s ramps) is itself only within 0.2 of the exact solution
+    (0.13-0.16 measured): its plots are not a 1e-3 reference."""
     t_vec, r_vec = _example_command()
     Z, u = example_reference(law)
     _, Zc, uc = example_python_control(law, 1.0, t_vec, r_vec, method="DOP853", rtol=1e-11,
-                                       atol=1e-12)  # fmt: skip
+                                       atol=1e-12, max_step=0.05)  # fmt: skip
     assert np.abs(Zc - Z).max() < 1e-8
     assert np.abs(uc - u).max() < 1e-8
     _, Zd, _ = example_python_control(law, 1.0, t_vec, r_vec)
