@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from test_concurrent_learning import KNOWN_H as CL_KNOWN_H
 
 import mrac_analysis as ma
 from mrac_analysis.ccode import codegen_design, generate_c, write_c
@@ -45,26 +46,9 @@ needs_cc = pytest.mark.skipif(c_compiler() is None, reason="no C compiler (cc or
 
 TS = 0.01
 CL = {"adaptation.law": "concurrent-learning"}
-# The lesson's plant with a known matched term h(x) = 0.5 x1^2 + cos(x2) (the stack records h).
-KNOWN_H = tomllib.loads("""
-name = "lesson-known-h"
-[plant]
-states = ["x1", "x2"]
-inputs = ["u"]
-parameters = { theta1 = 1.2, theta2 = -0.4 }
-equations = ["x2", "theta1*sin(x1) + theta2*x1*x2 + u + 0.5*x1**2 + cos(x2)"]
-initial_state = [0.8, -0.3]
-[reference_model]
-A = [[0, 1], [-4, -3]]
-B = [[0], [4]]
-[command]
-r = "0.8*sin(0.7*t) + 0.35*sin(1.9*t)"
-[adaptation]
-gamma = [8, 8]
-[simulation]
-dt = 0.001
-t_final = 20.0
-""")
+# The lesson's plant with a known matched term h(x) = 0.5 x1^2 + cos(x2) (the stack records h),
+# the concurrent-learning tests' scenario.
+KNOWN_H = tomllib.loads(CL_KNOWN_H)
 LIMIT = {"actuator.limit": 1.0}
 SMALL = {"actuator.limit": 0.3}  # the two-input loop's peak |u| is about 0.7
 CASES: dict[str, tuple[str, dict[str, Any]]] = {
