@@ -113,6 +113,19 @@ SIMULATE_PROBE = textwrap.dedent(
 )
 
 
+def _fresh_simulate(edits: dict) -> tuple[dict, list]:
+    """numba's cache counters of ``run`` and ``regressor_samples`` after a ``simulate`` of the
+    edited lesson in a fresh process, and its final state."""
+    done = subprocess.run(
+        [sys.executable, "-c", SIMULATE_PROBE, json.dumps(edits)],
+        capture_output=True,
+        text=True,
+        timeout=SUBPROCESS_SECONDS,
+        check=True,
+    )
+    return tuple(json.loads(done.stdout))
+
+
 def test_wait_for_returns_once_the_kernels_asked_for_are_cached(lesson, cache):
     """The workers report each kernel they finish: a study waits for its own kernels only, and
     a later ``simulate`` loads ``run`` from the cache, compiling nothing (numba's counters in a
@@ -128,14 +141,7 @@ def test_wait_for_returns_once_the_kernels_asked_for_are_cached(lesson, cache):
     assert handle.wait() is True
     handle.wait_for(designs)  # after wait(): nothing left to read
     short = {"simulation.t_final": 1.0, "command.r": "0.738*sin(t)"}
-    done = subprocess.run(
-        [sys.executable, "-c", SIMULATE_PROBE, json.dumps(short)],
-        capture_output=True,
-        text=True,
-        timeout=SUBPROCESS_SECONDS,
-        check=True,
-    )
-    counts, final = json.loads(done.stdout)
+    counts, final = _fresh_simulate(short)
     assert counts == {"run": [1, 0], "regressor_samples": [0, 0]}
     assert np.all(np.isfinite(final))
 
@@ -297,13 +303,6 @@ def test_a_kernel_that_does_not_record_phi_gets_regressor_samples_compiled(lesso
     }
     handle = pc.precompile([design_with(lesson, edits)], jobs=1)
     assert handle.wait() is True
-    done = subprocess.run(
-        [sys.executable, "-c", SIMULATE_PROBE, json.dumps(edits)],
-        capture_output=True,
-        text=True,
-        timeout=SUBPROCESS_SECONDS,
-        check=True,
-    )
-    counts, final = json.loads(done.stdout)
+    counts, final = _fresh_simulate(edits)
     assert counts == {"run": [1, 0], "regressor_samples": [1, 0]}
     assert np.all(np.isfinite(final))
